@@ -1,0 +1,51 @@
+//! The per-node observation layout: which slice of the flat observation each node owns.
+
+use crate::robot::{JointGraph, NodeId, NodeType};
+
+/// One node's slice of the flat observation.
+#[derive(Clone, Debug)]
+pub struct NodeSlice {
+    pub node: NodeId,
+    pub ty: NodeType,
+    pub offset: usize,
+    pub width: usize,
+    /// Named parts of the slice, in order, with their widths.
+    pub fields: Vec<(&'static str, usize)>,
+}
+
+/// The layout of a flat observation over a [`JointGraph`].
+#[derive(Clone, Debug)]
+pub struct ObsLayout {
+    pub nodes: Vec<NodeSlice>,
+    /// Total width of the flat observation.
+    pub dim: usize,
+}
+
+impl ObsLayout {
+    /// Lays out nodes in graph order, each with the fields `fields_of(node)` gives.
+    pub fn new(graph: &JointGraph, fields_of: impl Fn(NodeId) -> Vec<(&'static str, usize)>) -> Self {
+        let mut offset = 0;
+        let nodes = (0..graph.num_nodes())
+            .map(|i| {
+                let id = NodeId(i as u16);
+                let fields = fields_of(id);
+                let width = fields.iter().map(|f| f.1).sum();
+                let s = NodeSlice {
+                    node: id,
+                    ty: graph.nodes()[i].ty,
+                    offset,
+                    width,
+                    fields,
+                };
+                offset += width;
+                s
+            })
+            .collect();
+        ObsLayout { nodes, dim: offset }
+    }
+
+    /// The padded width of node type `ty`: the widest slice of that type (0 if none).
+    pub fn type_width(&self, ty: NodeType) -> usize {
+        self.nodes.iter().filter(|n| n.ty == ty).map(|n| n.width).max().unwrap_or(0)
+    }
+}

@@ -1,0 +1,224 @@
+//! PR2 reach: the 7-DoF Pusher arm moves its fingertip centre to a reachable target.
+
+use super::core::{Core, put};
+use super::{Env, EnvError, EnvKind, ObsLayout, StepOutcome};
+use crate::rng::{Rng, derive_seed};
+use crate::robot::{JointGraph, NodeId, NodeType, Pose3, Robot, Sim, SimInit, SimSettings};
+use std::sync::Arc;
+
+/// Settings of the reach task.
+#[derive(Clone, Debug)]
+pub struct Pr2Config {
+    /// Weight of the control cost ‖a‖² in the reward (default 0, as in the paper).
+    pub ctrl_cost_weight: f32,
+    /// Env steps per episode (default 100).
+    pub max_steps: usize,
+    /// rapier solver iterations per 0.01 s step (default 1, chosen by the accuracy tests).
+    pub solver_iterations: usize,
+}
+
+impl Default for Pr2Config {
+    fn default() -> Self {
+        Pr2Config {
+            ctrl_cost_weight: 0.0,
+            max_steps: 100,
+            solver_iterations: 1,
+        }
+    }
+}
+
+/// The reach task. Root node: end point and target; joint node: angle, velocity, target − end.
+pub struct Pr2Reach {
+    cfg: Pr2Config,
+    core: Core,
+    layout: ObsLayout,
+    /// Link and local position of the `end` site.
+    end_site: (usize, [f64; 3]),
+    target: [f32; 3],
+    obs: Vec<f32>,
+}
+
+/// Initial-angle noise half-width, radians.
+const INIT_NOISE: f64 = 0.1;
+const FRAME_SKIP: usize = 5;
+
+impl Pr2Reach {
+    pub fn new(cfg: Pr2Config) -> Self {
+        let robot = Arc::new(Robot::pr2());
+        let model = &robot.model;
+        let site = model.site_by_name("end").expect("pr2.xml has an 'end' site");
+        let (link, off) = robot
+            .link_of_body(model.sites[site].body)
+            .expect("end site body is on a link");
+        let p = model.sites[site].pos;
+        let end_site = (link, [off[0] + p[0], off[1] + p[1], off[2] + p[2]]);
+        let layout = ObsLayout::new(&robot.graph, |id| match robot.graph.nodes()[id.index()].ty {
+            NodeType::Root => vec![("end_pos", 3), ("target_pos", 3)],
+            NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)],
+        });
+        let settings = SimSettings {
+            dt: model.timestep as f32,
+            solver_iterations: cfg.solver_iterations,
+        };
+        let obs = vec![0.0; layout.dim];
+        let core = Core::new(robot, settings, FRAME_SKIP);
+        let mut env = Pr2Reach {
+            cfg,
+            core,
+            layout,
+            end_site,
+            target: [0.0; 3],
+            obs,
+        };
+        env.write_obs();
+        env
+    }
+
+    /// The fingertip centre in the world.
+    pub fn end_pos(&self) -> [f32; 3] {
+        self.core.sim.point_world(self.end_site.0, self.end_site.1)
+    }
+
+    pub fn target(&self) -> [f32; 3] {
+        self.target
+    }
+
+    /// Distance from the end point to the target, metres.
+    pub fn distance(&self) -> f32 {
+        dist(self.end_pos(), self.target)
+    }
+
+    /// Starts an episode from explicit joint angles and target (for tests and replays).
+    pub fn reset_to(&mut self, q: &[f64], target: [f32; 3]) {
+        let init = SimInit {
+            q: q.to_vec(),
+            ..SimInit::default()
+        };
+        self.core.rebuild(&init);
+        self.target = target;
+        self.write_obs();
+    }
+
+    /// Where the end point is at joint angles `q`.
+    pub fn end_at(&self, q: &[f64]) -> [f32; 3] {
+        let init = SimInit {
+            q: q.to_vec(),
+            ..SimInit::default()
+        };
+        let sim = Sim::new(&self.core.robot, self.core.settings, &init);
+        sim.point_world(self.end_site.0, self.end_site.1)
+    }
+
+    pub fn hinge_angles(&self) -> Vec<f32> {
+        (0..self.core.robot.hinges.len()).map(|h| self.core.sim.q(h)).collect()
+    }
+
+    fn write_obs(&mut self) {
+        let end = self.end_pos();
+        let to_target = [
+            self.target[0] - end[0],
+            self.target[1] - end[1],
+            self.target[2] - end[2],
+        ];
+        let mut at = 0;
+        put(&mut self.obs, &mut at, &end);
+        put(&mut self.obs, &mut at, &self.target);
+        for node in &self.core.robot.graph.nodes()[1..] {
+            let h = self.core.robot.actuator_hinge[node.actuator.expect("joint nodes are actuated")];
+            put(&mut self.obs, &mut at, &[self.core.sim.q(h), self.core.sim.qdot(h)]);
+            put(&mut self.obs, &mut at, &to_target);
+        }
+    }
+}
+
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+impl Env for Pr2Reach {
+    fn kind(&self) -> EnvKind {
+        EnvKind::Pr2
+    }
+    fn graph(&self) -> &JointGraph {
+        &self.core.robot.graph
+    }
+    fn layout(&self) -> &ObsLayout {
+        &self.layout
+    }
+    fn action_low(&self) -> &[f32] {
+        &self.core.low
+    }
+    fn action_high(&self) -> &[f32] {
+        &self.core.high
+    }
+    fn max_steps(&self) -> usize {
+        self.cfg.max_steps
+    }
+    fn dt(&self) -> f32 {
+        self.core.settings.dt * FRAME_SKIP as f32
+    }
+    fn frame_skip(&self) -> usize {
+        FRAME_SKIP
+    }
+
+    fn reset(&mut self, seed: u64) {
+        let mut rng = Rng::new(derive_seed(seed, &[0x5052_3252]));
+        let n = self.core.robot.hinges.len();
+        let ranges: Vec<[f64; 2]> = (0..n).map(|h| self.core.hinge_range(h)).collect();
+        let q_target: Vec<f64> = ranges.iter().map(|r| rng.uniform(r[0], r[1])).collect();
+        let q0: Vec<f64> = ranges
+            .iter()
+            .map(|r| rng.uniform(-INIT_NOISE, INIT_NOISE).clamp(r[0], r[1]))
+            .collect();
+        let target = self.end_at(&q_target);
+        self.reset_to(&q0, target);
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
+        self.core.check(action)?;
+        let finite = self.core.advance(action);
+        let truncated = self.core.t >= self.cfg.max_steps;
+        if !finite {
+            self.core.done = true;
+            return Ok(StepOutcome {
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                diverged: true,
+            });
+        }
+        self.write_obs();
+        let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
+        let reward = -self.distance() - self.cfg.ctrl_cost_weight * ctrl;
+        self.core.done = truncated;
+        Ok(StepOutcome {
+            reward,
+            terminated: false,
+            truncated,
+            diverged: false,
+        })
+    }
+
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    fn t(&self) -> usize {
+        self.core.t
+    }
+    fn link_names(&self) -> Vec<String> {
+        self.core.link_names()
+    }
+    fn link_poses(&self, out: &mut Vec<Pose3>) {
+        self.core.link_poses(out)
+    }
+}
+
+impl Pr2Reach {
+    /// Node of actuated hinge `h`, for tests.
+    pub fn node_of_hinge(&self, h: usize) -> Option<NodeId> {
+        let g = &self.core.robot.graph;
+        (1..g.num_nodes())
+            .map(|i| NodeId(i as u16))
+            .find(|id| g.nodes()[id.index()].actuator.map(|a| self.core.robot.actuator_hinge[a]) == Some(h))
+    }
+}

@@ -1,0 +1,86 @@
+//! `describe`: the graph, observation layout and action bounds of a task.
+
+use ganglion_common::env::{Env, EnvKind};
+use ganglion_common::robot::NodeType;
+use serde_json::json;
+
+pub fn run(kind: EnvKind, as_json: bool) -> anyhow::Result<()> {
+    let env = kind.make();
+    if as_json {
+        println!("{}", to_json(env.as_ref()));
+        return Ok(());
+    }
+    let g = env.graph();
+    let layout = env.layout();
+    println!(
+        "{kind}: {} nodes, {} edges, {} actuators, obs_dim {}, dt {} s ({} × 0.01 s), {} steps per episode",
+        g.num_nodes(),
+        g.edges().len(),
+        env.action_dim(),
+        layout.dim,
+        env.dt(),
+        env.frame_skip(),
+        env.max_steps()
+    );
+    println!("\n{:>4}  {:<24} {:<6} {:>6} {:>6}  {:<7} fields", "node", "name", "type", "offset", "width", "action");
+    for (node, slice) in g.nodes().iter().zip(&layout.nodes) {
+        let fields: Vec<String> = slice.fields.iter().map(|(n, w)| format!("{n}:{w}")).collect();
+        let action = node.actuator.map_or("-".to_string(), |a| {
+            format!("{a} [{}, {}]", env.action_low()[a], env.action_high()[a])
+        });
+        println!(
+            "{:>4}  {:<24} {:<6} {:>6} {:>6}  {:<7} {}",
+            slice.node.0,
+            node.name,
+            node.ty.name(),
+            slice.offset,
+            slice.width,
+            action,
+            fields.join(" ")
+        );
+    }
+    let edges: Vec<String> = g.edges().iter().map(|(a, b)| format!("{}-{}", a.0, b.0)).collect();
+    println!("\nedges: {}", edges.join(" "));
+    println!(
+        "padded widths: root {}, joint {}",
+        layout.type_width(NodeType::Root),
+        layout.type_width(NodeType::Joint)
+    );
+    Ok(())
+}
+
+fn to_json(env: &dyn Env) -> serde_json::Value {
+    let g = env.graph();
+    let layout = env.layout();
+    let nodes: Vec<_> = g
+        .nodes()
+        .iter()
+        .zip(&layout.nodes)
+        .map(|(n, s)| {
+            json!({
+                "name": n.name,
+                "type": n.ty.name(),
+                "obs_offset": s.offset,
+                "obs_width": s.width,
+                "fields": s.fields.iter().map(|(f, w)| json!([f, w])).collect::<Vec<_>>(),
+                "actuator": n.actuator,
+            })
+        })
+        .collect();
+    json!({
+        "env": env.kind().name(),
+        "nodes": nodes,
+        "edges": g.edges().iter().map(|(a, b)| [a.0, b.0]).collect::<Vec<_>>(),
+        "actuators": env.action_dim(),
+        "obs_dim": layout.dim,
+        "type_widths": {
+            "root": layout.type_width(NodeType::Root),
+            "joint": layout.type_width(NodeType::Joint),
+        },
+        "action_low": env.action_low(),
+        "action_high": env.action_high(),
+        "dt": env.dt(),
+        "frame_skip": env.frame_skip(),
+        "max_steps": env.max_steps(),
+    })
+}
