@@ -124,10 +124,11 @@ impl Centipede {
     fn sample_init(&self, rng: &mut Rng) -> SimInit {
         let robot = &self.core.robot;
         let n = robot.hinges.len();
+        let rest_q = robot.rest_q();
         let q = (0..n)
             .map(|h| {
                 let r = self.core.hinge_range(h);
-                let rest = 0.0f64.clamp(r[0], r[1]);
+                let rest = rest_q[h];
                 let name = &robot.model.joints[robot.hinges[h]].name;
                 let noisy = if name.starts_with("bodyupdown") {
                     rng.uniform(-0.05, 0.05)

@@ -99,6 +99,15 @@ impl Robot {
             .expect("the built-in centipede.xml is valid")
     }
 
+    /// The rest pose: every hinge at the point of its range nearest 0 (so CentipedeSix's
+    /// ankles start at 30°; NerveNet's XML starts them at 0, outside their range).
+    pub fn rest_q(&self) -> Vec<f64> {
+        self.hinges
+            .iter()
+            .map(|&j| self.model.joints[j].range.map_or(0.0, |[lo, hi]| 0.0f64.clamp(lo, hi)))
+            .collect()
+    }
+
     /// Articulation link carrying model body `body`, with the body frame's offset in it.
     pub fn link_of_body(&self, body: usize) -> Option<(usize, [f64; 3])> {
         self.articulation.body_link.get(body).copied().flatten()

@@ -1,0 +1,192 @@
+//! Physics fidelity: the rapier multibody against analytic answers and MuJoCo's semantics.
+
+use ganglion_common::env::{Centipede, CentipedeConfig, Env, Pr2Config, Pr2Reach};
+use ganglion_common::robot::{Robot, Sim, SimInit, SimSettings};
+
+/// A sphere of radius 0.1 m and density 1000 on a hinge about z, 0.3 m from the axis.
+fn pendulum(damping: f64, armature: f64) -> Robot {
+    let xml = format!(
+        r#"<mujoco model="pendulum">
+  <compiler angle="radian"/>
+  <option timestep="0.01" gravity="0 0 0"/>
+  <worldbody>
+    <body name="arm" pos="0 0 0">
+      <joint name="hinge" type="hinge" axis="0 0 1" damping="{damping}" armature="{armature}"/>
+      <geom type="sphere" pos="0.3 0 0" size="0.1" density="1000"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hinge" gear="1"/></actuator>
+</mujoco>"#
+    );
+    Robot::from_mjcf(&xml, "pendulum.xml").expect("valid pendulum")
+}
+
+fn pendulum_inertia() -> f64 {
+    let (r, d) = (0.1f64, 0.3f64);
+    let m = 1000.0 * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    0.4 * m * r * r + m * d * d
+}
+
+fn spin(robot: &Robot, tau: f32, steps: usize) -> f32 {
+    let mut sim = Sim::new(robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    sim.set_torques(&[tau]);
+    for _ in 0..steps {
+        sim.step();
+    }
+    sim.qdot(0)
+}
+
+#[test]
+fn constant_torque_matches_tau_over_inertia_plus_armature() {
+    for armature in [0.0, 0.5] {
+        let robot = pendulum(0.0, armature);
+        let omega = spin(&robot, 0.2, 50) as f64;
+        let expected = 0.2 * 0.5 / (pendulum_inertia() + armature);
+        let rel = (omega - expected).abs() / expected;
+        assert!(rel < 0.005, "armature {armature}: ω {omega} vs τt/(I+a) {expected} ({rel:.4} off)");
+    }
+}
+
+#[test]
+fn damping_gives_tau_over_d_terminal_velocity_and_no_hidden_default() {
+    let robot = pendulum(2.0, 0.0);
+    let omega = spin(&robot, 1.0, 2000) as f64;
+    assert!((omega - 0.5).abs() < 0.005, "terminal ω {omega}, expected τ/d = 0.5");
+    // With damping 0 nothing slows the joint down: rapier's default 0.1 must not apply.
+    let free = pendulum(0.0, 0.0);
+    let mut sim = Sim::new(&free, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit { qdot: vec![1.0], ..SimInit::default() });
+    for _ in 0..200 {
+        sim.step();
+    }
+    assert!((sim.qdot(0) - 1.0).abs() < 1e-3, "undamped joint slowed to {}", sim.qdot(0));
+}
+
+#[test]
+fn pr2_masses_match_mujoco_inertiafromgeom() {
+    let robot = Robot::pr2();
+    let mut sim = Sim::new(&robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    sim.step();
+    let total: f32 = sim.world.bodies.iter().map(|(_, b)| b.mass()).sum();
+    assert!((total - 13.67).abs() < 0.01, "arm mass {total} kg, robots.md says 13.67");
+}
+
+#[test]
+fn pr2_at_zero_action_stays_at_rest() {
+    let mut env = Pr2Reach::new(Pr2Config::default());
+    let q0 = [0.05, 0.2, -0.3, -0.5, 0.4, -0.2, 0.1];
+    env.reset_to(&q0, [0.5, -0.5, 0.0]);
+    let before = env.obs().to_vec();
+    for _ in 0..100 {
+        env.step(&[0.0; 7]).expect("valid action");
+    }
+    for (i, (a, b)) in env.hinge_angles().iter().zip(q0).enumerate() {
+        assert!((*a as f64 - b).abs() < 1e-5, "joint {i} drifted from {b} to {a}");
+    }
+    for (i, (a, b)) in env.obs().iter().zip(&before).enumerate() {
+        assert!((a - b).abs() < 1e-5, "obs[{i}] moved from {b} to {a}");
+    }
+}
+
+#[test]
+fn pr2_joint_limits_hold_under_maximal_torque() {
+    let robot = Robot::pr2();
+    for sign in [-1.0f32, 1.0] {
+        let mut env = Pr2Reach::new(Pr2Config::default());
+        env.reset_to(&[0.0; 7], [0.5, -0.5, 0.0]);
+        let mut worst = 0.0f64;
+        for t in 0..100 {
+            // Alternate joints in opposite directions so every joint is driven hard into a stop.
+            let a: Vec<f32> = (0..7).map(|j| if (j + t / 50) % 2 == 0 { 2.0 * sign } else { -2.0 * sign }).collect();
+            env.step(&a).expect("valid action");
+            for (h, q) in env.hinge_angles().iter().enumerate() {
+                let [lo, hi] = robot.model.joints[robot.hinges[h]].range.expect("pr2 joints are limited");
+                worst = worst.max(lo - *q as f64).max(*q as f64 - hi);
+            }
+        }
+
+
+        // The accepted overshoot under full torque (ARCHITECTURE.md, Physics fidelity).
+        assert!(worst < 0.01, "a joint passed its limit by {worst:.4} rad (bound 0.01)");
+    }
+}
+
+#[test]
+fn pr2_reward_is_minus_the_distance_computed_by_hand() {
+    let mut env = Pr2Reach::new(Pr2Config::default());
+    let target = [0.5f32, -0.3, 0.2];
+    env.reset_to(&[0.0; 7], target);
+    // At q = 0 the fingertip centre is 0.1 m beyond the wrist at (0.821, −0.6, 0).
+    let end = env.end_pos();
+    for (a, b) in end.iter().zip([0.921f32, -0.6, 0.0]) {
+        assert!((a - b).abs() < 1e-5, "end point {end:?}");
+    }
+    let out = env.step(&[0.0; 7]).expect("valid action");
+    let obs = env.obs();
+    let (e, t) = (&obs[0..3], &obs[3..6]);
+    assert_eq!(t, &target);
+    let d = ((e[0] - t[0]).powi(2) + (e[1] - t[1]).powi(2) + (e[2] - t[2]).powi(2)).sqrt();
+    assert_eq!(out.reward, -d);
+    let hand = ((0.921f32 - 0.5).powi(2) + (-0.6f32 + 0.3).powi(2) + 0.2f32.powi(2)).sqrt();
+    assert!((out.reward + hand).abs() < 1e-4, "reward {} vs −{hand}", out.reward);
+}
+
+#[test]
+fn pr2_targets_are_reachable_end_points() {
+    let mut env = Pr2Reach::new(Pr2Config::default());
+    for seed in 0..20 {
+        env.reset(seed);
+        let t = env.target();
+        // Every reachable point lies within the arm's reach from the shoulder (0.1, −0.6, 0).
+        let r = ((t[0] - 0.1).powi(2) + (t[1] + 0.6).powi(2) + t[2].powi(2)).sqrt();
+        assert!(r <= 0.4 + 0.321 + 0.1 + 1e-3, "seed {seed}: target {t:?} out of reach");
+        assert!(env.distance() > 0.0);
+    }
+}
+
+#[test]
+fn centipede_weight_rests_on_its_contacts() {
+    let robot = Robot::centipede();
+    let mut sim = Sim::new(&robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    let mut w = vec![[0.0f32; 6]; sim.num_links()];
+    let mut fz = 0.0;
+    for i in 0..300 {
+        sim.step();
+        if i >= 250 {
+            sim.contact_wrenches(&mut w);
+            fz += w.iter().map(|x| x[5]).sum::<f32>() / 50.0;
+        }
+    }
+    let weight = 22.93 * 9.81;
+    assert!((fz - weight).abs() / weight < 0.1, "mean contact force {fz} N vs weight {weight} N");
+}
+
+fn centipede_after(init: SimInit) -> ganglion_common::env::StepOutcome {
+    let mut env = Centipede::new(CentipedeConfig::default());
+    env.reset_to(&init);
+    env.step(&[0.0; 16]).expect("valid action")
+}
+
+#[test]
+fn centipede_terminates_when_lifted_or_flipped() {
+    let lifted = centipede_after(SimInit { root_pos_offset: [0.0, 0.0, 0.6], ..SimInit::default() });
+    assert!(lifted.terminated && !lifted.diverged, "lifted: {lifted:?}");
+    // Pitched 90° about y: the torsos stand on top of each other, far above the height band.
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let pitched = centipede_after(SimInit { root_rot: Some([h, 0.0, h, 0.0]), ..SimInit::default() });
+    assert!(pitched.terminated, "pitched: {pitched:?}");
+    // Yawed 90°: neighbouring torsos are 0.5 m apart sideways, past NerveNet's 0.45.
+    let yawed = centipede_after(SimInit { root_rot: Some([h, 0.0, 0.0, h]), ..SimInit::default() });
+    assert!(yawed.terminated, "yawed: {yawed:?}");
+    let upright = centipede_after(SimInit::default());
+    assert!(!upright.terminated, "upright: {upright:?}");
+}
+
+#[test]
+fn centipede_ankles_start_at_thirty_degrees() {
+    let mut env = Centipede::new(CentipedeConfig::default());
+    env.reset_to(&SimInit::default());
+    for node in [2usize, 4, 8, 10, 14, 16] {
+        let q = env.node_obs(ganglion_common::robot::NodeId(node as u16))[0];
+        assert!((q - 30f32.to_radians()).abs() < 1e-6, "node {node} starts at {q} rad");
+    }
+}
