@@ -8,11 +8,17 @@ use clap::Parser;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "ganglion-actor", version, about = "Actor process of a ganglion training run (started by ganglion-learner train)")]
+#[command(
+    name = "ganglion-actor",
+    version,
+    about = "Actor process of a ganglion training run (started by ganglion-learner train)"
+)]
 struct Cli {}
 
 fn main() -> ExitCode {
     let _ = Cli::parse();
-    eprintln!("error: ganglion-actor has nothing to join yet: the actor/learner pipeline is not built");
+    eprintln!(
+        "error: ganglion-actor has nothing to join yet: the actor/learner pipeline is not built"
+    );
     ExitCode::from(2)
 }

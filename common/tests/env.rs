@@ -8,7 +8,12 @@ fn random_actions(env: &dyn Env, seed: u64, n: usize) -> Vec<Vec<f32>> {
     (0..n)
         .map(|_| {
             (0..env.action_dim())
-                .map(|i| rng.uniform(env.action_low()[i] as f64 * 1.5, env.action_high()[i] as f64 * 1.5) as f32)
+                .map(|i| {
+                    rng.uniform(
+                        env.action_low()[i] as f64 * 1.5,
+                        env.action_high()[i] as f64 * 1.5,
+                    ) as f32
+                })
                 .collect()
         })
         .collect()
@@ -24,7 +29,12 @@ fn trajectory(env: &mut dyn Env, seed: u64, actions: &[Vec<f32>]) -> Vec<u32> {
         bits.extend(env.obs().iter().map(|x| x.to_bits()));
         bits.push(out.reward.to_bits());
         env.link_poses(&mut poses);
-        bits.extend(poses.iter().flat_map(|p| p.pos.iter().chain(&p.rot)).map(|x| x.to_bits()));
+        bits.extend(
+            poses
+                .iter()
+                .flat_map(|p| p.pos.iter().chain(&p.rot))
+                .map(|x| x.to_bits()),
+        );
         if out.done() {
             break;
         }
@@ -43,9 +53,15 @@ fn reset_same_seed_same_bits_whatever_ran_before() {
         let other = trajectory(env.as_mut(), 12, &other_actions);
         let again = trajectory(env.as_mut(), 11, &actions);
         let fresh = trajectory(kind.make().as_mut(), 11, &actions);
-        assert_eq!(first, again, "{kind}: same seed and actions, different bits");
+        assert_eq!(
+            first, again,
+            "{kind}: same seed and actions, different bits"
+        );
         assert_eq!(first, fresh, "{kind}: a fresh env gives different bits");
-        assert_ne!(first, other, "{kind}: different seeds gave identical episodes");
+        assert_ne!(
+            first, other,
+            "{kind}: different seeds gave identical episodes"
+        );
     }
 }
 
@@ -53,7 +69,10 @@ fn reset_same_seed_same_bits_whatever_ran_before() {
 fn graph_and_layout_sizes() {
     let pr2 = EnvKind::Pr2.make();
     let g = pr2.graph();
-    assert_eq!((g.num_nodes(), g.edges().len(), pr2.action_dim()), (8, 7, 7));
+    assert_eq!(
+        (g.num_nodes(), g.edges().len(), pr2.action_dim()),
+        (8, 7, 7)
+    );
     for (i, (p, c)) in g.edges().iter().enumerate() {
         assert_eq!((p.0 as usize, c.0 as usize), (i, i + 1), "pr2 is a chain");
     }
@@ -61,19 +80,32 @@ fn graph_and_layout_sizes() {
 
     let cen = EnvKind::Centipede.make();
     let g = cen.graph();
-    assert_eq!((g.num_nodes(), g.edges().len(), cen.action_dim()), (17, 16, 16));
+    assert_eq!(
+        (g.num_nodes(), g.edges().len(), cen.action_dim()),
+        (17, 16, 16)
+    );
     let names: Vec<&str> = g.nodes().iter().map(|n| n.name.as_str()).collect();
     let edge = |a: &str, b: &str| {
         let ia = names.iter().position(|n| *n == a).expect("node");
         let ib = names.iter().position(|n| *n == b).expect("node");
-        g.edges().iter().any(|(p, c)| (p.0 as usize, c.0 as usize) == (ia, ib))
+        g.edges()
+            .iter()
+            .any(|(p, c)| (p.0 as usize, c.0 as usize) == (ia, ib))
     };
     // NerveNet's CentipedeSix graph (reference/robots.md §3.4).
     for (a, b) in [
-        ("torso_0", "lefthip_0"), ("torso_0", "righthip_1"), ("torso_0", "body_1"),
-        ("lefthip_0", "ankle_0"), ("righthip_5", "ankle_5"),
-        ("body_1", "bodyupdown_1"), ("body_1", "lefthip_2"), ("body_1", "righthip_3"), ("body_1", "body_2"),
-        ("body_2", "bodyupdown_2"), ("body_2", "lefthip_4"), ("body_2", "righthip_5"),
+        ("torso_0", "lefthip_0"),
+        ("torso_0", "righthip_1"),
+        ("torso_0", "body_1"),
+        ("lefthip_0", "ankle_0"),
+        ("righthip_5", "ankle_5"),
+        ("body_1", "bodyupdown_1"),
+        ("body_1", "lefthip_2"),
+        ("body_1", "righthip_3"),
+        ("body_1", "body_2"),
+        ("body_2", "bodyupdown_2"),
+        ("body_2", "lefthip_4"),
+        ("body_2", "righthip_5"),
     ] {
         assert!(edge(a, b), "missing edge {a}–{b}");
     }
@@ -94,14 +126,30 @@ fn bad_actions_are_refused_and_change_nothing() {
         let n = env.action_dim();
         env.step(&vec![0.1; n]).expect("valid action");
         let (obs, t) = (env.obs().to_vec(), env.t());
-        assert_eq!(env.step(&vec![0.0; n + 1]), Err(EnvError::ActionLength { expected: n, got: n + 1 }));
+        assert_eq!(
+            env.step(&vec![0.0; n + 1]),
+            Err(EnvError::ActionLength {
+                expected: n,
+                got: n + 1
+            })
+        );
         let mut nan = vec![0.0; n];
         nan[2] = f32::NAN;
-        assert!(matches!(env.step(&nan), Err(EnvError::ActionNotFinite { index: 2, .. })));
+        assert!(matches!(
+            env.step(&nan),
+            Err(EnvError::ActionNotFinite { index: 2, .. })
+        ));
         let mut inf = vec![0.0; n];
         inf[0] = f32::INFINITY;
-        assert!(matches!(env.step(&inf), Err(EnvError::ActionNotFinite { index: 0, .. })));
-        assert_eq!(env.obs(), &obs[..], "{kind}: a refused action changed the observation");
+        assert!(matches!(
+            env.step(&inf),
+            Err(EnvError::ActionNotFinite { index: 0, .. })
+        ));
+        assert_eq!(
+            env.obs(),
+            &obs[..],
+            "{kind}: a refused action changed the observation"
+        );
         assert_eq!(env.t(), t);
         // And the next valid step is the same as if nothing had been refused.
         let mut twin = kind.make();
@@ -121,7 +169,10 @@ fn observations_stay_finite_under_extreme_actions() {
         for t in 0..300 {
             let a = vec![if t % 7 < 3 { 1e6 } else { -1e6 }; n];
             let out = env.step(&a).expect("huge but finite actions are clipped");
-            assert!(env.obs().iter().all(|x| x.is_finite()), "{kind}: non-finite observation");
+            assert!(
+                env.obs().iter().all(|x| x.is_finite()),
+                "{kind}: non-finite observation"
+            );
             if out.done() {
                 env.reset(t);
             }

@@ -4,9 +4,14 @@ use ganglion_common::robot::{Robot, RobotError};
 use std::path::Path;
 
 fn check(xml: &str, expected: &[&str]) {
-    let err = Robot::from_mjcf(xml, "bad.xml").expect_err("must be refused").to_string();
+    let err = Robot::from_mjcf(xml, "bad.xml")
+        .expect_err("must be refused")
+        .to_string();
     assert!(!err.contains('\n'), "error spans lines: {err}");
-    assert!(err.starts_with("bad.xml"), "error does not name the file: {err}");
+    assert!(
+        err.starts_with("bad.xml"),
+        "error does not name the file: {err}"
+    );
     for e in expected {
         assert!(err.contains(e), "error '{err}' lacks '{e}'");
     }
@@ -14,13 +19,21 @@ fn check(xml: &str, expected: &[&str]) {
 
 #[test]
 fn missing_file_names_the_path() {
-    let err = Robot::load(Path::new("/nonexistent/robot.xml")).expect_err("missing").to_string();
-    assert!(err.contains("/nonexistent/robot.xml") && err.contains("cannot read"), "{err}");
+    let err = Robot::load(Path::new("/nonexistent/robot.xml"))
+        .expect_err("missing")
+        .to_string();
+    assert!(
+        err.contains("/nonexistent/robot.xml") && err.contains("cannot read"),
+        "{err}"
+    );
 }
 
 #[test]
 fn malformed_xml_names_the_position() {
-    check("<mujoco>\n  <worldbody>\n</mujoco>", &["malformed XML", "3:"]);
+    check(
+        "<mujoco>\n  <worldbody>\n</mujoco>",
+        &["malformed XML", "3:"],
+    );
 }
 
 #[test]
@@ -57,8 +70,11 @@ fn unsupported_attribute_and_bad_values_are_refused() {
 
 #[test]
 fn a_model_without_motors_is_refused() {
-    let err = Robot::from_mjcf("<mujoco><worldbody><body><joint/><geom size=\"0.1\"/></body></worldbody></mujoco>", "m.xml")
-        .expect_err("no motors");
+    let err = Robot::from_mjcf(
+        "<mujoco><worldbody><body><joint/><geom size=\"0.1\"/></body></worldbody></mujoco>",
+        "m.xml",
+    )
+    .expect_err("no motors");
     assert!(matches!(err, RobotError::Invalid { .. }), "{err}");
     assert!(err.to_string().starts_with("m.xml: no <motor>"), "{err}");
 }
@@ -71,5 +87,10 @@ fn the_shipped_assets_load_from_disk() {
     assert_eq!(pr2.model.gravity, [0.0; 3]);
     let cen = Robot::load(&dir.join("centipede.xml")).expect("centipede.xml loads");
     assert_eq!(cen.model.actuators.len(), 16);
-    assert!(cen.model.joints.iter().all(|j| j.kind != ganglion_common::robot::JointKind::Hinge || j.armature == 1.0));
+    assert!(
+        cen.model
+            .joints
+            .iter()
+            .all(|j| j.kind != ganglion_common::robot::JointKind::Hinge || j.armature == 1.0)
+    );
 }

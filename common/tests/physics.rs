@@ -28,7 +28,14 @@ fn pendulum_inertia() -> f64 {
 }
 
 fn spin(robot: &Robot, tau: f32, steps: usize) -> f32 {
-    let mut sim = Sim::new(robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    let mut sim = Sim::new(
+        robot,
+        SimSettings {
+            dt: 0.01,
+            solver_iterations: 1,
+        },
+        &SimInit::default(),
+    );
     sim.set_torques(&[tau]);
     for _ in 0..steps {
         sim.step();
@@ -43,7 +50,10 @@ fn constant_torque_matches_tau_over_inertia_plus_armature() {
         let omega = spin(&robot, 0.2, 50) as f64;
         let expected = 0.2 * 0.5 / (pendulum_inertia() + armature);
         let rel = (omega - expected).abs() / expected;
-        assert!(rel < 0.005, "armature {armature}: ω {omega} vs τt/(I+a) {expected} ({rel:.4} off)");
+        assert!(
+            rel < 0.005,
+            "armature {armature}: ω {omega} vs τt/(I+a) {expected} ({rel:.4} off)"
+        );
     }
 }
 
@@ -51,23 +61,50 @@ fn constant_torque_matches_tau_over_inertia_plus_armature() {
 fn damping_gives_tau_over_d_terminal_velocity_and_no_hidden_default() {
     let robot = pendulum(2.0, 0.0);
     let omega = spin(&robot, 1.0, 2000) as f64;
-    assert!((omega - 0.5).abs() < 0.005, "terminal ω {omega}, expected τ/d = 0.5");
+    assert!(
+        (omega - 0.5).abs() < 0.005,
+        "terminal ω {omega}, expected τ/d = 0.5"
+    );
     // With damping 0 nothing slows the joint down: rapier's default 0.1 must not apply.
     let free = pendulum(0.0, 0.0);
-    let mut sim = Sim::new(&free, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit { qdot: vec![1.0], ..SimInit::default() });
+    let mut sim = Sim::new(
+        &free,
+        SimSettings {
+            dt: 0.01,
+            solver_iterations: 1,
+        },
+        &SimInit {
+            qdot: vec![1.0],
+            ..SimInit::default()
+        },
+    );
     for _ in 0..200 {
         sim.step();
     }
-    assert!((sim.qdot(0) - 1.0).abs() < 1e-3, "undamped joint slowed to {}", sim.qdot(0));
+    assert!(
+        (sim.qdot(0) - 1.0).abs() < 1e-3,
+        "undamped joint slowed to {}",
+        sim.qdot(0)
+    );
 }
 
 #[test]
 fn pr2_masses_match_mujoco_inertiafromgeom() {
     let robot = Robot::pr2();
-    let mut sim = Sim::new(&robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    let mut sim = Sim::new(
+        &robot,
+        SimSettings {
+            dt: 0.01,
+            solver_iterations: 1,
+        },
+        &SimInit::default(),
+    );
     sim.step();
     let total: f32 = sim.world.bodies.iter().map(|(_, b)| b.mass()).sum();
-    assert!((total - 13.67).abs() < 0.01, "arm mass {total} kg, robots.md says 13.67");
+    assert!(
+        (total - 13.67).abs() < 0.01,
+        "arm mass {total} kg, robots.md says 13.67"
+    );
 }
 
 #[test]
@@ -80,7 +117,10 @@ fn pr2_at_zero_action_stays_at_rest() {
         env.step(&[0.0; 7]).expect("valid action");
     }
     for (i, (a, b)) in env.hinge_angles().iter().zip(q0).enumerate() {
-        assert!((*a as f64 - b).abs() < 1e-5, "joint {i} drifted from {b} to {a}");
+        assert!(
+            (*a as f64 - b).abs() < 1e-5,
+            "joint {i} drifted from {b} to {a}"
+        );
     }
     for (i, (a, b)) in env.obs().iter().zip(&before).enumerate() {
         assert!((a - b).abs() < 1e-5, "obs[{i}] moved from {b} to {a}");
@@ -96,17 +136,29 @@ fn pr2_joint_limits_hold_under_maximal_torque() {
         let mut worst = 0.0f64;
         for t in 0..100 {
             // Alternate joints in opposite directions so every joint is driven hard into a stop.
-            let a: Vec<f32> = (0..7).map(|j| if (j + t / 50) % 2 == 0 { 2.0 * sign } else { -2.0 * sign }).collect();
+            let a: Vec<f32> = (0..7)
+                .map(|j| {
+                    if (j + t / 50) % 2 == 0 {
+                        2.0 * sign
+                    } else {
+                        -2.0 * sign
+                    }
+                })
+                .collect();
             env.step(&a).expect("valid action");
             for (h, q) in env.hinge_angles().iter().enumerate() {
-                let [lo, hi] = robot.model.joints[robot.hinges[h]].range.expect("pr2 joints are limited");
+                let [lo, hi] = robot.model.joints[robot.hinges[h]]
+                    .range
+                    .expect("pr2 joints are limited");
                 worst = worst.max(lo - *q as f64).max(*q as f64 - hi);
             }
         }
 
-
         // The accepted overshoot under full torque (ARCHITECTURE.md, Physics fidelity).
-        assert!(worst < 0.01, "a joint passed its limit by {worst:.4} rad (bound 0.01)");
+        assert!(
+            worst < 0.01,
+            "a joint passed its limit by {worst:.4} rad (bound 0.01)"
+        );
     }
 }
 
@@ -127,7 +179,11 @@ fn pr2_reward_is_minus_the_distance_computed_by_hand() {
     let d = ((e[0] - t[0]).powi(2) + (e[1] - t[1]).powi(2) + (e[2] - t[2]).powi(2)).sqrt();
     assert_eq!(out.reward, -d);
     let hand = ((0.921f32 - 0.5).powi(2) + (-0.6f32 + 0.3).powi(2) + 0.2f32.powi(2)).sqrt();
-    assert!((out.reward + hand).abs() < 1e-4, "reward {} vs −{hand}", out.reward);
+    assert!(
+        (out.reward + hand).abs() < 1e-4,
+        "reward {} vs −{hand}",
+        out.reward
+    );
 }
 
 #[test]
@@ -138,7 +194,10 @@ fn pr2_targets_are_reachable_end_points() {
         let t = env.target();
         // Every reachable point lies within the arm's reach from the shoulder (0.1, −0.6, 0).
         let r = ((t[0] - 0.1).powi(2) + (t[1] + 0.6).powi(2) + t[2].powi(2)).sqrt();
-        assert!(r <= 0.4 + 0.321 + 0.1 + 1e-3, "seed {seed}: target {t:?} out of reach");
+        assert!(
+            r <= 0.4 + 0.321 + 0.1 + 1e-3,
+            "seed {seed}: target {t:?} out of reach"
+        );
         assert!(env.distance() > 0.0);
     }
 }
@@ -146,7 +205,14 @@ fn pr2_targets_are_reachable_end_points() {
 #[test]
 fn centipede_weight_rests_on_its_contacts() {
     let robot = Robot::centipede();
-    let mut sim = Sim::new(&robot, SimSettings { dt: 0.01, solver_iterations: 1 }, &SimInit::default());
+    let mut sim = Sim::new(
+        &robot,
+        SimSettings {
+            dt: 0.01,
+            solver_iterations: 1,
+        },
+        &SimInit::default(),
+    );
     let mut w = vec![[0.0f32; 6]; sim.num_links()];
     let mut fz = 0.0;
     for i in 0..300 {
@@ -157,7 +223,10 @@ fn centipede_weight_rests_on_its_contacts() {
         }
     }
     let weight = 22.93 * 9.81;
-    assert!((fz - weight).abs() / weight < 0.1, "mean contact force {fz} N vs weight {weight} N");
+    assert!(
+        (fz - weight).abs() / weight < 0.1,
+        "mean contact force {fz} N vs weight {weight} N"
+    );
 }
 
 fn centipede_after(init: SimInit) -> ganglion_common::env::StepOutcome {
@@ -168,14 +237,23 @@ fn centipede_after(init: SimInit) -> ganglion_common::env::StepOutcome {
 
 #[test]
 fn centipede_terminates_when_lifted_or_flipped() {
-    let lifted = centipede_after(SimInit { root_pos_offset: [0.0, 0.0, 0.6], ..SimInit::default() });
+    let lifted = centipede_after(SimInit {
+        root_pos_offset: [0.0, 0.0, 0.6],
+        ..SimInit::default()
+    });
     assert!(lifted.terminated && !lifted.diverged, "lifted: {lifted:?}");
     // Pitched 90° about y: the torsos stand on top of each other, far above the height band.
     let h = std::f64::consts::FRAC_1_SQRT_2;
-    let pitched = centipede_after(SimInit { root_rot: Some([h, 0.0, h, 0.0]), ..SimInit::default() });
+    let pitched = centipede_after(SimInit {
+        root_rot: Some([h, 0.0, h, 0.0]),
+        ..SimInit::default()
+    });
     assert!(pitched.terminated, "pitched: {pitched:?}");
     // Yawed 90°: neighbouring torsos are 0.5 m apart sideways, past NerveNet's 0.45.
-    let yawed = centipede_after(SimInit { root_rot: Some([h, 0.0, 0.0, h]), ..SimInit::default() });
+    let yawed = centipede_after(SimInit {
+        root_rot: Some([h, 0.0, 0.0, h]),
+        ..SimInit::default()
+    });
     assert!(yawed.terminated, "yawed: {yawed:?}");
     let upright = centipede_after(SimInit::default());
     assert!(!upright.terminated, "upright: {upright:?}");
@@ -187,6 +265,44 @@ fn centipede_ankles_start_at_thirty_degrees() {
     env.reset_to(&SimInit::default());
     for node in [2usize, 4, 8, 10, 14, 16] {
         let q = env.node_obs(ganglion_common::robot::NodeId(node as u16))[0];
-        assert!((q - 30f32.to_radians()).abs() < 1e-6, "node {node} starts at {q} rad");
+        assert!(
+            (q - 30f32.to_radians()).abs() < 1e-6,
+            "node {node} starts at {q} rad"
+        );
     }
+}
+
+#[test]
+fn centipede_limits_hold_under_bang_bang_torque() {
+    let robot = Robot::centipede();
+    let mut env = Centipede::new(CentipedeConfig::default());
+    let mut rng = ganglion_common::rng::Rng::new(9);
+    env.reset(4);
+    let mut worst = 0.0f64;
+    for t in 0..600 {
+        let a: Vec<f32> = (0..16)
+            .map(|_| if rng.next_f64() < 0.5 { -1.0 } else { 1.0 })
+            .collect();
+        let out = env.step(&a).expect("valid action");
+        for node in &robot.graph.nodes()[1..] {
+            let j = node.joint.expect("joint node");
+            let [lo, hi] = robot.model.joints[j].range.expect("limited");
+            let q = env.node_obs(ganglion_common::robot::NodeId(
+                robot
+                    .graph
+                    .nodes()
+                    .iter()
+                    .position(|n| n.joint == Some(j))
+                    .expect("node") as u16,
+            ))[0] as f64;
+            worst = worst.max(lo - q).max(q - hi);
+        }
+        if out.done() {
+            env.reset(t);
+        }
+    }
+    assert!(
+        worst < 0.05,
+        "a hinge passed its limit by {worst:.4} rad (bound 0.05)"
+    );
 }

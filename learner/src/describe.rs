@@ -22,9 +22,16 @@ pub fn run(kind: EnvKind, as_json: bool) -> anyhow::Result<()> {
         env.frame_skip(),
         env.max_steps()
     );
-    println!("\n{:>4}  {:<24} {:<6} {:>6} {:>6}  {:<7} fields", "node", "name", "type", "offset", "width", "action");
+    println!(
+        "\n{:>4}  {:<24} {:<6} {:>6} {:>6}  {:<7} fields",
+        "node", "name", "type", "offset", "width", "action"
+    );
     for (node, slice) in g.nodes().iter().zip(&layout.nodes) {
-        let fields: Vec<String> = slice.fields.iter().map(|(n, w)| format!("{n}:{w}")).collect();
+        let fields: Vec<String> = slice
+            .fields
+            .iter()
+            .map(|(n, w)| format!("{n}:{w}"))
+            .collect();
         let action = node.actuator.map_or("-".to_string(), |a| {
             format!("{a} [{}, {}]", env.action_low()[a], env.action_high()[a])
         });
@@ -39,7 +46,11 @@ pub fn run(kind: EnvKind, as_json: bool) -> anyhow::Result<()> {
             fields.join(" ")
         );
     }
-    let edges: Vec<String> = g.edges().iter().map(|(a, b)| format!("{}-{}", a.0, b.0)).collect();
+    let edges: Vec<String> = g
+        .edges()
+        .iter()
+        .map(|(a, b)| format!("{}-{}", a.0, b.0))
+        .collect();
     println!("\nedges: {}", edges.join(" "));
     println!(
         "padded widths: root {}, joint {}",

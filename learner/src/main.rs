@@ -12,7 +12,11 @@ use ganglion_common::env::EnvKind;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "ganglion-learner", version, about = "Train, inspect and benchmark structured robot policies")]
+#[command(
+    name = "ganglion-learner",
+    version,
+    about = "Train, inspect and benchmark structured robot policies"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -78,7 +82,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Describe { env, json } => describe::run(env, json),
         Command::Bench {
-            what: BenchWhat::Sim { steps, repeats, json },
+            what:
+                BenchWhat::Sim {
+                    steps,
+                    repeats,
+                    json,
+                },
         } => bench::sim(steps, repeats, json),
         Command::Rollout {
             env,

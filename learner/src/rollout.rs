@@ -75,7 +75,10 @@ pub fn run(kind: EnvKind, seed: u64, actions: Actions, as_json: bool) -> anyhow:
         let j = json!({"env": kind.name(), "seed": seed, "steps": env.t(), "return": ret, "outcome": outcome, "hash": hash});
         println!("{j}");
     } else {
-        println!("{kind} seed {seed}: {} steps, return {ret:.4}, {outcome}, hash {hash}", env.t());
+        println!(
+            "{kind} seed {seed}: {} steps, return {ret:.4}, {outcome}, hash {hash}",
+            env.t()
+        );
     }
     Ok(())
 }

@@ -64,18 +64,23 @@ impl Centipede {
             .iter()
             .map(|n| {
                 let j = n.joint.expect("joint node");
-                robot.link_of_body(model.joints[j].body).expect("body on a link").0
+                robot
+                    .link_of_body(model.joints[j].body)
+                    .expect("body on a link")
+                    .0
             })
             .collect();
-        let layout = ObsLayout::new(&robot.graph, |id| match robot.graph.nodes()[id.index()].ty {
-            NodeType::Root => vec![
-                ("z", 1),
-                ("quat_wxyz", 4),
-                ("linvel", 3),
-                ("angvel_local", 3),
-                ("cfrc", 6),
-            ],
-            NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("cfrc", 6)],
+        let layout = ObsLayout::new(&robot.graph, |id| {
+            match robot.graph.nodes()[id.index()].ty {
+                NodeType::Root => vec![
+                    ("z", 1),
+                    ("quat_wxyz", 4),
+                    ("linvel", 3),
+                    ("angvel_local", 3),
+                    ("cfrc", 6),
+                ],
+                NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("cfrc", 6)],
+            }
         });
         let settings = SimSettings {
             dt: model.timestep as f32,
@@ -104,7 +109,10 @@ impl Centipede {
 
     /// Torso centre positions, back to front.
     pub fn torso_positions(&self) -> Vec<[f32; 3]> {
-        self.torsos.iter().map(|&l| self.core.sim.link_pose(l).pos).collect()
+        self.torsos
+            .iter()
+            .map(|&l| self.core.sim.link_pose(l).pos)
+            .collect()
     }
 
     /// NerveNet's health check: torsos within the height band and roughly in line.
@@ -178,8 +186,16 @@ fn rotate_inv(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
     let [x, y, z, w] = q;
     let (qx, qy, qz) = (-x, -y, -z);
     // v' = v + 2w(u × v) + 2u × (u × v), u = (qx, qy, qz)
-    let c1 = [qy * v[2] - qz * v[1], qz * v[0] - qx * v[2], qx * v[1] - qy * v[0]];
-    let c2 = [qy * c1[2] - qz * c1[1], qz * c1[0] - qx * c1[2], qx * c1[1] - qy * c1[0]];
+    let c1 = [
+        qy * v[2] - qz * v[1],
+        qz * v[0] - qx * v[2],
+        qx * v[1] - qy * v[0],
+    ];
+    let c2 = [
+        qy * c1[2] - qz * c1[1],
+        qz * c1[0] - qx * c1[2],
+        qx * c1[1] - qy * c1[0],
+    ];
     [
         v[0] + 2.0 * (w * c1[0] + c2[0]),
         v[1] + 2.0 * (w * c1[1] + c2[1]),
@@ -246,8 +262,9 @@ impl Env for Centipede {
         let forward = (self.front_x() - x_before) / self.dt();
         let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
         let contact: f32 = self.cfrc.iter().flatten().map(|c| c * c).sum();
-        let reward = forward - self.cfg.ctrl_cost_coeff * ctrl - self.cfg.contact_cost_coeff * contact
-            + self.cfg.survive_reward;
+        let reward =
+            forward - self.cfg.ctrl_cost_coeff * ctrl - self.cfg.contact_cost_coeff * contact
+                + self.cfg.survive_reward;
         let terminated = !self.healthy();
         let truncated = !terminated && self.core.t >= self.cfg.max_steps;
         self.core.done = terminated || truncated;

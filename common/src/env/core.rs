@@ -21,8 +21,18 @@ pub(crate) struct Core {
 
 impl Core {
     pub fn new(robot: Arc<Robot>, settings: SimSettings, frame_skip: usize) -> Self {
-        let low = robot.model.actuators.iter().map(|a| a.ctrlrange[0] as f32).collect();
-        let high = robot.model.actuators.iter().map(|a| a.ctrlrange[1] as f32).collect();
+        let low = robot
+            .model
+            .actuators
+            .iter()
+            .map(|a| a.ctrlrange[0] as f32)
+            .collect();
+        let high = robot
+            .model
+            .actuators
+            .iter()
+            .map(|a| a.ctrlrange[1] as f32)
+            .collect();
         let sim = Sim::new(&robot, settings, &SimInit::default());
         Core {
             torques: vec![0.0; robot.hinges.len()],
@@ -82,7 +92,8 @@ impl Core {
     /// The links a recording shows: every link carrying a body, except a fixed world.
     fn shown_links(&self) -> impl Iterator<Item = usize> + '_ {
         let art = &self.robot.articulation;
-        (0..art.links.len()).filter(move |&i| art.links[i].body.is_some() && (i > 0 || art.free_base))
+        (0..art.links.len())
+            .filter(move |&i| art.links[i].body.is_some() && (i > 0 || art.free_base))
     }
 
     pub fn link_names(&self) -> Vec<String> {

@@ -23,7 +23,10 @@ pub struct ObsLayout {
 
 impl ObsLayout {
     /// Lays out nodes in graph order, each with the fields `fields_of(node)` gives.
-    pub fn new(graph: &JointGraph, fields_of: impl Fn(NodeId) -> Vec<(&'static str, usize)>) -> Self {
+    pub fn new(
+        graph: &JointGraph,
+        fields_of: impl Fn(NodeId) -> Vec<(&'static str, usize)>,
+    ) -> Self {
         let mut offset = 0;
         let nodes = (0..graph.num_nodes())
             .map(|i| {
@@ -46,6 +49,11 @@ impl ObsLayout {
 
     /// The padded width of node type `ty`: the widest slice of that type (0 if none).
     pub fn type_width(&self, ty: NodeType) -> usize {
-        self.nodes.iter().filter(|n| n.ty == ty).map(|n| n.width).max().unwrap_or(0)
+        self.nodes
+            .iter()
+            .filter(|n| n.ty == ty)
+            .map(|n| n.width)
+            .max()
+            .unwrap_or(0)
     }
 }

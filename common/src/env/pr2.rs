@@ -46,15 +46,19 @@ impl Pr2Reach {
     pub fn new(cfg: Pr2Config) -> Self {
         let robot = Arc::new(Robot::pr2());
         let model = &robot.model;
-        let site = model.site_by_name("end").expect("pr2.xml has an 'end' site");
+        let site = model
+            .site_by_name("end")
+            .expect("pr2.xml has an 'end' site");
         let (link, off) = robot
             .link_of_body(model.sites[site].body)
             .expect("end site body is on a link");
         let p = model.sites[site].pos;
         let end_site = (link, [off[0] + p[0], off[1] + p[1], off[2] + p[2]]);
-        let layout = ObsLayout::new(&robot.graph, |id| match robot.graph.nodes()[id.index()].ty {
-            NodeType::Root => vec![("end_pos", 3), ("target_pos", 3)],
-            NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)],
+        let layout = ObsLayout::new(&robot.graph, |id| {
+            match robot.graph.nodes()[id.index()].ty {
+                NodeType::Root => vec![("end_pos", 3), ("target_pos", 3)],
+                NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)],
+            }
         });
         let settings = SimSettings {
             dt: model.timestep as f32,
@@ -110,7 +114,9 @@ impl Pr2Reach {
     }
 
     pub fn hinge_angles(&self) -> Vec<f32> {
-        (0..self.core.robot.hinges.len()).map(|h| self.core.sim.q(h)).collect()
+        (0..self.core.robot.hinges.len())
+            .map(|h| self.core.sim.q(h))
+            .collect()
     }
 
     fn write_obs(&mut self) {
@@ -124,8 +130,13 @@ impl Pr2Reach {
         put(&mut self.obs, &mut at, &end);
         put(&mut self.obs, &mut at, &self.target);
         for node in &self.core.robot.graph.nodes()[1..] {
-            let h = self.core.robot.actuator_hinge[node.actuator.expect("joint nodes are actuated")];
-            put(&mut self.obs, &mut at, &[self.core.sim.q(h), self.core.sim.qdot(h)]);
+            let h =
+                self.core.robot.actuator_hinge[node.actuator.expect("joint nodes are actuated")];
+            put(
+                &mut self.obs,
+                &mut at,
+                &[self.core.sim.q(h), self.core.sim.qdot(h)],
+            );
             put(&mut self.obs, &mut at, &to_target);
         }
     }
@@ -217,8 +228,11 @@ impl Pr2Reach {
     /// Node of actuated hinge `h`, for tests.
     pub fn node_of_hinge(&self, h: usize) -> Option<NodeId> {
         let g = &self.core.robot.graph;
-        (1..g.num_nodes())
-            .map(|i| NodeId(i as u16))
-            .find(|id| g.nodes()[id.index()].actuator.map(|a| self.core.robot.actuator_hinge[a]) == Some(h))
+        (1..g.num_nodes()).map(|i| NodeId(i as u16)).find(|id| {
+            g.nodes()[id.index()]
+                .actuator
+                .map(|a| self.core.robot.actuator_hinge[a])
+                == Some(h)
+        })
     }
 }

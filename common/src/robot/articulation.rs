@@ -121,10 +121,18 @@ impl Articulation {
         for (i, &j) in hinges.iter().enumerate() {
             let last = i + 1 == hinges.len();
             let jpos = model.joints[j].pos;
-            let anchor_parent = if i == 0 { add(frame_in_parent, jpos) } else { jpos };
+            let anchor_parent = if i == 0 {
+                add(frame_in_parent, jpos)
+            } else {
+                jpos
+            };
             let world_pos0 = add(self.links[parent].world_pos0, sub(anchor_parent, jpos));
             self.links.push(Link {
-                name: if last { b.name.clone() } else { format!("{}:{}", b.name, model.joints[j].name) },
+                name: if last {
+                    b.name.clone()
+                } else {
+                    format!("{}:{}", b.name, model.joints[j].name)
+                },
                 body: last.then_some(body),
                 parent: Some(parent),
                 hinge: Some(j),

@@ -110,7 +110,11 @@ impl<'a, 'i> Parser<'a, 'i> {
         })
     }
 
-    fn floats<const N: usize>(&self, node: Node<'a, 'i>, name: &str) -> Result<Option<[f64; N]>, MjcfError> {
+    fn floats<const N: usize>(
+        &self,
+        node: Node<'a, 'i>,
+        name: &str,
+    ) -> Result<Option<[f64; N]>, MjcfError> {
         let Some(text) = self.attr(node, name) else {
             return Ok(None);
         };
@@ -137,12 +141,17 @@ impl<'a, 'i> Parser<'a, 'i> {
             None => Ok(default),
             Some("true") => Ok(true),
             Some("false") => Ok(false),
-            Some(v) => Err(self.err(node, format!("attribute '{name}': expected true or false, got '{v}'"))),
+            Some(v) => Err(self.err(
+                node,
+                format!("attribute '{name}': expected true or false, got '{v}'"),
+            )),
         }
     }
 
     fn rgba(&self, node: Node<'a, 'i>) -> Result<[f32; 4], MjcfError> {
-        let v = self.floats::<4>(node, "rgba")?.unwrap_or([0.5, 0.5, 0.5, 1.0]);
+        let v = self
+            .floats::<4>(node, "rgba")?
+            .unwrap_or([0.5, 0.5, 0.5, 1.0]);
         Ok(v.map(|x| x as f32))
     }
 
@@ -163,7 +172,11 @@ impl<'a, 'i> Parser<'a, 'i> {
                 "option" => self.option(child)?,
                 "default" => self.default(child)?,
                 "worldbody" | "actuator" => {}
-                other => return Err(self.err(child, format!("unsupported element <{other}> in <mujoco>"))),
+                other => {
+                    return Err(
+                        self.err(child, format!("unsupported element <{other}> in <mujoco>"))
+                    );
+                }
             }
         }
         for child in node.children().filter(Node::is_element) {
@@ -181,13 +194,24 @@ impl<'a, 'i> Parser<'a, 'i> {
         self.degrees = match node.attribute("angle").unwrap_or("degree") {
             "degree" => true,
             "radian" => false,
-            v => return Err(self.err(node, format!("attribute 'angle': expected degree or radian, got '{v}'"))),
+            v => {
+                return Err(self.err(
+                    node,
+                    format!("attribute 'angle': expected degree or radian, got '{v}'"),
+                ));
+            }
         };
         if let Some(c) = node.attribute("coordinate").filter(|c| *c != "local") {
-            return Err(self.err(node, format!("attribute 'coordinate': only 'local' is supported, got '{c}'")));
+            return Err(self.err(
+                node,
+                format!("attribute 'coordinate': only 'local' is supported, got '{c}'"),
+            ));
         }
         if let Some(v) = node.attribute("inertiafromgeom").filter(|v| *v != "true") {
-            return Err(self.err(node, format!("attribute 'inertiafromgeom': only 'true' is supported, got '{v}'")));
+            return Err(self.err(
+                node,
+                format!("attribute 'inertiafromgeom': only 'true' is supported, got '{v}'"),
+            ));
         }
         Ok(())
     }
@@ -213,7 +237,11 @@ impl<'a, 'i> Parser<'a, 'i> {
                 "joint" => JOINT_ATTRS,
                 "geom" => GEOM_ATTRS,
                 "motor" => MOTOR_ATTRS,
-                other => return Err(self.err(child, format!("unsupported element <{other}> in <default>"))),
+                other => {
+                    return Err(
+                        self.err(child, format!("unsupported element <{other}> in <default>"))
+                    );
+                }
             };
             self.check_attrs(child, allowed)?;
             if child.attribute("name").is_some() {
@@ -234,7 +262,9 @@ impl<'a, 'i> Parser<'a, 'i> {
                 "geom" => self.geom(child, body)?,
                 "site" => self.site(child, body)?,
                 "joint" if body == 0 => {
-                    return Err(self.err(child, "a joint must be inside a <body>, not in <worldbody>"));
+                    return Err(
+                        self.err(child, "a joint must be inside a <body>, not in <worldbody>")
+                    );
                 }
                 "joint" => self.joint(child, body)?,
                 other => return Err(self.err(child, format!("unsupported element <{other}>"))),
@@ -271,7 +301,12 @@ impl<'a, 'i> Parser<'a, 'i> {
         let kind = match self.attr(node, "type").as_deref().unwrap_or("hinge") {
             "hinge" => JointKind::Hinge,
             "free" => JointKind::Free,
-            other => return Err(self.err(node, format!("unsupported joint type '{other}' (hinge and free are)"))),
+            other => {
+                return Err(self.err(
+                    node,
+                    format!("unsupported joint type '{other}' (hinge and free are)"),
+                ));
+            }
         };
         let axis = self.floats::<3>(node, "axis")?.unwrap_or([0.0, 0.0, 1.0]);
         let norm = axis.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -283,15 +318,25 @@ impl<'a, 'i> Parser<'a, 'i> {
             (false, _) => None,
             (true, None) => return Err(self.err(node, "limited joint without 'range'")),
             (true, Some([lo, hi])) if lo > hi => {
-                return Err(self.err(node, format!("attribute 'range': lower {lo} above upper {hi}")));
+                return Err(self.err(
+                    node,
+                    format!("attribute 'range': lower {lo} above upper {hi}"),
+                ));
             }
-            (true, Some(r)) => Some(if self.degrees { r.map(f64::to_radians) } else { r }),
+            (true, Some(r)) => Some(if self.degrees {
+                r.map(f64::to_radians)
+            } else {
+                r
+            }),
         };
         if kind == JointKind::Free && !self.model.bodies[body].joints.is_empty() {
             return Err(self.err(node, "a free joint must be its body's only joint"));
         }
         if kind == JointKind::Free && self.model.bodies[body].parent != Some(0) {
-            return Err(self.err(node, "a free joint is only supported on a child of <worldbody>"));
+            return Err(self.err(
+                node,
+                "a free joint is only supported on a child of <worldbody>",
+            ));
         }
         let damping = self.float(node, "damping", 0.0)?;
         let armature = self.float(node, "armature", 0.0)?;
@@ -320,14 +365,20 @@ impl<'a, 'i> Parser<'a, 'i> {
         let first_size: Option<f64> = size.split_whitespace().next().and_then(|s| s.parse().ok());
         let radius = || match first_size {
             Some(r) if r > 0.0 && r.is_finite() => Ok(r),
-            _ => Err(self.err(node, format!("attribute 'size': expected a positive radius, got '{size}'"))),
+            _ => Err(self.err(
+                node,
+                format!("attribute 'size': expected a positive radius, got '{size}'"),
+            )),
         };
         let mut pos = self.floats::<3>(node, "pos")?.unwrap_or([0.0; 3]);
         let shape = match kind.as_str() {
             "sphere" => Shape::Sphere { radius: radius()? },
             "capsule" => {
                 let Some(ft) = self.floats::<6>(node, "fromto")? else {
-                    return Err(self.err(node, "a capsule needs 'fromto' (size with half-length is not supported)"));
+                    return Err(self.err(
+                        node,
+                        "a capsule needs 'fromto' (size with half-length is not supported)",
+                    ));
                 };
                 // fromto is in the body frame; keep pos at zero so the ends stay where given.
                 pos = [0.0; 3];
@@ -339,7 +390,12 @@ impl<'a, 'i> Parser<'a, 'i> {
             }
             "plane" if body == 0 => Shape::Plane,
             "plane" => return Err(self.err(node, "a plane is only supported in <worldbody>")),
-            other => return Err(self.err(node, format!("unsupported geom type '{other}' (sphere, capsule and plane are)"))),
+            other => {
+                return Err(self.err(
+                    node,
+                    format!("unsupported geom type '{other}' (sphere, capsule and plane are)"),
+                ));
+            }
         };
         let density = self.float(node, "density", 1000.0)?;
         if density <= 0.0 {
@@ -348,14 +404,24 @@ impl<'a, 'i> Parser<'a, 'i> {
         let friction = self.attr(node, "friction").unwrap_or_else(|| "1".into());
         let friction: f64 = match friction.split_whitespace().next().map(str::parse::<f64>) {
             Some(Ok(f)) if f >= 0.0 => f,
-            _ => return Err(self.err(node, format!("attribute 'friction': expected a non-negative number, got '{friction}'"))),
+            _ => {
+                return Err(self.err(
+                    node,
+                    format!(
+                        "attribute 'friction': expected a non-negative number, got '{friction}'"
+                    ),
+                ));
+            }
         };
         let int = |name: &str| -> Result<u32, MjcfError> {
             match self.attr(node, name) {
                 None => Ok(1),
-                Some(v) => v
-                    .parse()
-                    .map_err(|_| self.err(node, format!("attribute '{name}': expected an integer, got '{v}'"))),
+                Some(v) => v.parse().map_err(|_| {
+                    self.err(
+                        node,
+                        format!("attribute '{name}': expected an integer, got '{v}'"),
+                    )
+                }),
             }
         };
         let geom = Geom {
@@ -394,7 +460,10 @@ impl<'a, 'i> Parser<'a, 'i> {
         for child in node.children().filter(Node::is_element) {
             if child.tag_name().name() != "motor" {
                 let other = child.tag_name().name();
-                return Err(self.err(child, format!("unsupported actuator <{other}> (only <motor> is)")));
+                return Err(self.err(
+                    child,
+                    format!("unsupported actuator <{other}> (only <motor> is)"),
+                ));
             }
             self.check_attrs(child, MOTOR_ATTRS)?;
             let Some(jname) = child.attribute("joint") else {
@@ -413,10 +482,19 @@ impl<'a, 'i> Parser<'a, 'i> {
             let ctrlrange = match (limited, self.floats::<2>(child, "ctrlrange")?) {
                 (false, _) => [f64::NEG_INFINITY, f64::INFINITY],
                 (true, Some([lo, hi])) if lo < hi => [lo, hi],
-                (true, _) => return Err(self.err(child, "ctrllimited motor needs 'ctrlrange' with lower < upper")),
+                (true, _) => {
+                    return Err(self.err(
+                        child,
+                        "ctrllimited motor needs 'ctrlrange' with lower < upper",
+                    ));
+                }
             };
             let gear = self.float(child, "gear", 1.0)?;
-            self.model.actuators.push(Actuator { joint, gear, ctrlrange });
+            self.model.actuators.push(Actuator {
+                joint,
+                gear,
+                ctrlrange,
+            });
         }
         Ok(())
     }
@@ -426,7 +504,17 @@ const JOINT_ATTRS: &[&str] = &[
     "name", "type", "pos", "axis", "range", "limited", "damping", "armature", "margin",
 ];
 const GEOM_ATTRS: &[&str] = &[
-    "name", "type", "pos", "size", "fromto", "density", "friction", "contype", "conaffinity",
-    "condim", "margin", "rgba",
+    "name",
+    "type",
+    "pos",
+    "size",
+    "fromto",
+    "density",
+    "friction",
+    "contype",
+    "conaffinity",
+    "condim",
+    "margin",
+    "rgba",
 ];
 const MOTOR_ATTRS: &[&str] = &["joint", "gear", "ctrlrange", "ctrllimited"];

@@ -62,16 +62,24 @@ impl Robot {
             path: path.to_string(),
             message,
         };
-        let n_free = model.joints.iter().filter(|j| j.kind == JointKind::Free).count();
+        let n_free = model
+            .joints
+            .iter()
+            .filter(|j| j.kind == JointKind::Free)
+            .count();
         if n_free > 1 {
-            return Err(invalid(format!("{n_free} free joints: only one robot per file is supported")));
+            return Err(invalid(format!(
+                "{n_free} free joints: only one robot per file is supported"
+            )));
         }
         if model.actuators.is_empty() {
             return Err(invalid("no <motor> actuators: nothing to control".into()));
         }
         let roots = model.bodies.iter().filter(|b| b.parent == Some(0)).count();
         if n_free == 1 && roots != 1 {
-            return Err(invalid("a free-base robot must be the only body in <worldbody>".into()));
+            return Err(invalid(
+                "a free-base robot must be the only body in <worldbody>".into(),
+            ));
         }
         let hinges: Vec<usize> = (0..model.joints.len())
             .filter(|&j| model.joints[j].kind == JointKind::Hinge)
@@ -79,7 +87,12 @@ impl Robot {
         let actuator_hinge = model
             .actuators
             .iter()
-            .map(|a| hinges.iter().position(|&h| h == a.joint).expect("motors drive hinges"))
+            .map(|a| {
+                hinges
+                    .iter()
+                    .position(|&h| h == a.joint)
+                    .expect("motors drive hinges")
+            })
             .collect();
         Ok(Robot {
             articulation: Articulation::new(&model),
@@ -104,7 +117,11 @@ impl Robot {
     pub fn rest_q(&self) -> Vec<f64> {
         self.hinges
             .iter()
-            .map(|&j| self.model.joints[j].range.map_or(0.0, |[lo, hi]| 0.0f64.clamp(lo, hi)))
+            .map(|&j| {
+                self.model.joints[j]
+                    .range
+                    .map_or(0.0, |[lo, hi]| 0.0f64.clamp(lo, hi))
+            })
             .collect()
     }
 

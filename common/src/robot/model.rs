@@ -57,9 +57,15 @@ pub struct Joint {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
-    Sphere { radius: f64 },
+    Sphere {
+        radius: f64,
+    },
     /// A capsule between two points of the geom frame.
-    Capsule { from: [f64; 3], to: [f64; 3], radius: f64 },
+    Capsule {
+        from: [f64; 3],
+        to: [f64; 3],
+        radius: f64,
+    },
     /// An infinite plane z = 0 of the geom frame (MuJoCo's size only affects rendering).
     Plane,
 }

@@ -73,9 +73,11 @@ fn shape_of(shape: &Shape, pos: [f64; 3], offset: [f64; 3]) -> Option<SharedShap
     let o = v3(offset) + v3(pos);
     match *shape {
         Shape::Sphere { radius } => Some(SharedShape::ball(radius as f32)),
-        Shape::Capsule { from, to, radius } => {
-            Some(SharedShape::capsule(v3(from) + o, v3(to) + o, radius as f32))
-        }
+        Shape::Capsule { from, to, radius } => Some(SharedShape::capsule(
+            v3(from) + o,
+            v3(to) + o,
+            radius as f32,
+        )),
         Shape::Plane => None,
     }
 }
@@ -100,7 +102,9 @@ impl Sim {
             .map(|&g| &model.geoms[g])
             .find(|g| g.shape == Shape::Plane && g.collides());
         let touches_floor = |g: &super::Geom| {
-            floor_geom.is_some_and(|f| (g.contype & f.conaffinity) != 0 || (f.contype & g.conaffinity) != 0)
+            floor_geom.is_some_and(|f| {
+                (g.contype & f.conaffinity) != 0 || (f.contype & g.conaffinity) != 0
+            })
         };
         let mut link_bodies = Vec::with_capacity(art.links.len());
         for (li, link) in art.links.iter().enumerate() {
@@ -131,13 +135,16 @@ impl Sim {
                     if let Some(shape) = shape_of(&geom.shape, geom.pos, offset) {
                         let mut mp = shape.mass_properties(geom.density as f32);
                         if let Shape::Sphere { .. } = geom.shape {
-                            mp = mp.transform_by(&Pose::from_translation(v3(offset) + v3(geom.pos)));
+                            mp =
+                                mp.transform_by(&Pose::from_translation(v3(offset) + v3(geom.pos)));
                         }
                         mass += mp;
                     }
                 }
             }
-            let handle = world.bodies.insert(builder.additional_mass_properties(mass));
+            let handle = world
+                .bodies
+                .insert(builder.additional_mass_properties(mass));
             for &(body, offset) in &link.frames {
                 for &g in &model.bodies[body].geoms {
                     let geom = &model.geoms[g];
@@ -195,7 +202,11 @@ impl Sim {
                 .multibody_joints
                 .insert(link_bodies[parent], link_bodies[li], b, true)
                 .expect("articulation links form a tree");
-            let h = robot.hinges.iter().position(|&x| x == j).expect("hinge listed");
+            let h = robot
+                .hinges
+                .iter()
+                .position(|&x| x == j)
+                .expect("hinge listed");
             hinge_link[h] = li;
             hinge_axis[h] = axis;
             if parent != 0 || art.free_base {
@@ -232,7 +243,9 @@ impl Sim {
         let n_hinges = robot.hinges.len();
         // Forward kinematics first settles the root type (fixed or free) and so the DoF count.
         {
-            let Sim { world, multibody, .. } = self;
+            let Sim {
+                world, multibody, ..
+            } = self;
             let mb = world
                 .multibody_joints
                 .get_multibody_mut(*multibody)
@@ -255,16 +268,20 @@ impl Sim {
             let dof = mb.link(link_id).expect("link").assembly_id();
             hinge_dof[h] = dof;
             hinge_link_id[h] = link_id;
-            disp[dof] = if init.q.is_empty() { rest[h] } else { init.q.get(h).copied().unwrap_or(0.0) } as f32;
+            disp[dof] = if init.q.is_empty() {
+                rest[h]
+            } else {
+                init.q.get(h).copied().unwrap_or(0.0)
+            } as f32;
         }
         mb.apply_displacements(&disp);
         // Exact MJCF damping and armature; zero everywhere else (rapier defaults to 0.1).
         mb.damping_mut().fill(0.0);
         mb.armature_mut().fill(0.0);
-        for h in 0..n_hinges {
-            let joint = &robot.model.joints[robot.hinges[h]];
-            mb.damping_mut()[hinge_dof[h]] = joint.damping as f32;
-            mb.armature_mut()[hinge_dof[h]] = joint.armature as f32;
+        for (&j, &dof) in robot.hinges.iter().zip(&hinge_dof) {
+            let joint = &robot.model.joints[j];
+            mb.damping_mut()[dof] = joint.damping as f32;
+            mb.armature_mut()[dof] = joint.armature as f32;
         }
         {
             let mut v = mb.generalized_velocity_mut();
@@ -274,13 +291,15 @@ impl Sim {
                     v[i] = *x as f32;
                 }
             }
-            for h in 0..n_hinges {
-                v[hinge_dof[h]] = init.qdot.get(h).copied().unwrap_or(0.0) as f32;
+            for (h, &dof) in hinge_dof.iter().enumerate() {
+                v[dof] = init.qdot.get(h).copied().unwrap_or(0.0) as f32;
             }
         }
         self.hinge_dof = hinge_dof;
         self.hinge_link_id = hinge_link_id;
-        let Sim { world, multibody, .. } = self;
+        let Sim {
+            world, multibody, ..
+        } = self;
         let mb = world
             .multibody_joints
             .get_multibody_mut(*multibody)

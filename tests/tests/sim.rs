@@ -1,0 +1,88 @@
+//! The simulation seen from the command line: describe, rollout determinism, bench sim, errors.
+
+use ganglion_tests::{last_json, learner};
+
+#[test]
+fn describe_json_gives_graph_and_layout() {
+    for (env, nodes, edges, acts, obs) in [("pr2", 8, 7, 7, 41), ("centipede", 17, 16, 16, 145)] {
+        let out = learner(&["describe", "--env", env, "--json"]);
+        assert!(
+            out.status.success(),
+            "{env}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j = last_json(&out);
+        assert_eq!(j["nodes"].as_array().map(Vec::len), Some(nodes), "{env}");
+        assert_eq!(j["edges"].as_array().map(Vec::len), Some(edges), "{env}");
+        assert_eq!(j["actuators"], acts, "{env}");
+        assert_eq!(j["obs_dim"], obs, "{env}");
+        assert_eq!(j["action_low"].as_array().map(Vec::len), Some(acts));
+        assert_eq!(j["action_high"].as_array().map(Vec::len), Some(acts));
+        let widths: u64 = j["nodes"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|n| n["obs_width"].as_u64().unwrap_or(0))
+            .sum();
+        assert_eq!(
+            widths, obs as u64,
+            "{env}: node widths do not add up to obs_dim"
+        );
+        assert_eq!(j["nodes"][0]["type"], "root");
+    }
+}
+
+#[test]
+fn same_seed_same_trajectory_in_two_processes() {
+    for env in ["pr2", "centipede"] {
+        let run = |seed: &str| {
+            last_json(&learner(&[
+                "rollout", "--env", env, "--seed", seed, "--json",
+            ]))
+        };
+        let (a, b, c) = (run("7"), run("7"), run("8"));
+        assert_eq!(a["hash"], b["hash"], "{env}: two processes disagree");
+        assert_eq!(a["return"], b["return"]);
+        assert_ne!(
+            a["hash"], c["hash"],
+            "{env}: seeds 7 and 8 gave the same episode"
+        );
+    }
+}
+
+#[test]
+fn bench_sim_smoke() {
+    let out = learner(&["bench", "sim", "--steps", "50", "--repeats", "1", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j = last_json(&out);
+    for env in ["pr2", "centipede"] {
+        assert!(
+            j[env]["us_per_substep"].as_f64().is_some_and(|x| x > 0.0),
+            "{j}"
+        );
+        assert!(
+            j[env]["steps_per_s"].as_f64().is_some_and(|x| x > 0.0),
+            "{j}"
+        );
+    }
+}
+
+#[test]
+fn unknown_env_is_a_one_line_error() {
+    let out = learner(&["describe", "--env", "hopper"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown env 'hopper'"), "{err}");
+}
+
+#[test]
+fn bad_bench_arguments_are_errors_not_panics() {
+    let out = learner(&["bench", "sim", "--steps", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim(), "error: --steps must be at least 1");
+}
