@@ -306,3 +306,21 @@ fn centipede_limits_hold_under_bang_bang_torque() {
         "a hinge passed its limit by {worst:.4} rad (bound 0.05)"
     );
 }
+
+#[test]
+fn pr2_joint_angles_follow_mujocos_right_hand_rule() {
+    let env = Pr2Reach::new(Pr2Config::default());
+    // Elbow flex about +y by −1 rad lifts the forearm: the end point (0.421 m out) rises.
+    let end = env.end_at(&[0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0]);
+    let r = 0.321 + 0.1;
+    let expected = [0.5 + r * 1f32.cos(), -0.6, r * 1f32.sin()];
+    for (a, b) in end.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-4, "end {end:?}, expected {expected:?}");
+    }
+    // Shoulder pan about +z by +0.5 rad swings the arm towards +y.
+    let end = env.end_at(&[0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let expected = [0.921 * 0.5f32.cos(), -0.6 + 0.921 * 0.5f32.sin(), 0.0];
+    for (a, b) in end.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-4, "end {end:?}, expected {expected:?}");
+    }
+}
