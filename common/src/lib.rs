@@ -2,9 +2,13 @@
 //!
 //! - [`robot`]: MJCF robots, their rapier multibody and their joint graph;
 //! - [`env`]: the [`env::Env`] trait and the PR2 reach and Centipede tasks;
+//! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
+//! - [`policy`]: the mlp, nervenet and individual policies with their value net;
 //! - [`rng`]: the deterministic random streams every seed goes through.
 
 pub mod env;
+pub mod nn;
+pub mod policy;
 pub mod rng;
 pub mod robot;
 

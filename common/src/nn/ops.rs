@@ -1,0 +1,67 @@
+//! Row-major matrix products on faer, and the elementwise activations.
+//!
+//! Activations are row-major `&[T]` of `rows × cols`; weights are row-major `n_in × n_out`
+//! slices of the flat parameter buffer, so `y = x·W + b`.
+
+use super::Float;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+fn accum(add: bool) -> Accum {
+    if add { Accum::Add } else { Accum::Replace }
+}
+
+/// `c (m×n) (+)= a (m×k) · b (k×n)`.
+pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
+    let cm = MatMut::from_row_major_slice_mut(c, m, n);
+    let am = MatRef::from_row_major_slice(a, m, k);
+    let bm = MatRef::from_row_major_slice(b, k, n);
+    matmul(cm, accum(add), am, bm, T::ONE, Par::Seq);
+}
+
+/// `c (k×n) (+)= aᵀ · b`, with `a` (m×k) and `b` (m×n): the weight gradient xᵀ·dy.
+pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
+    let cm = MatMut::from_row_major_slice_mut(c, k, n);
+    let am = MatRef::from_row_major_slice(a, m, k);
+    let bm = MatRef::from_row_major_slice(b, m, n);
+    matmul(cm, accum(add), am.transpose(), bm, T::ONE, Par::Seq);
+}
+
+/// `c (m×k) (+)= a · bᵀ`, with `a` (m×n) and `b` (k×n): the input gradient dy·Wᵀ.
+pub fn gemm_nt<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, n: usize, k: usize, add: bool) {
+    let cm = MatMut::from_row_major_slice_mut(c, m, k);
+    let am = MatRef::from_row_major_slice(a, m, n);
+    let bm = MatRef::from_row_major_slice(b, k, n);
+    matmul(cm, accum(add), am, bm.transpose(), T::ONE, Par::Seq);
+}
+
+/// Adds `bias` (n) to every row of `y` (rows × n).
+pub fn add_bias<T: Float>(y: &mut [T], bias: &[T]) {
+    for row in y.chunks_exact_mut(bias.len()) {
+        for (v, b) in row.iter_mut().zip(bias) {
+            *v += *b;
+        }
+    }
+}
+
+/// `g[j] += Σ_rows dy[row, j]`.
+pub fn add_col_sums<T: Float>(g: &mut [T], dy: &[T]) {
+    for row in dy.chunks_exact(g.len()) {
+        for (a, d) in g.iter_mut().zip(row) {
+            *a += *d;
+        }
+    }
+}
+
+pub fn tanh_inplace<T: Float>(y: &mut [T]) {
+    for v in y {
+        *v = v.tanh();
+    }
+}
+
+/// `dy ← dy · (1 − y²)` for `y = tanh(x)`.
+pub fn tanh_backward<T: Float>(dy: &mut [T], y: &[T]) {
+    for (d, v) in dy.iter_mut().zip(y) {
+        *d *= T::ONE - *v * *v;
+    }
+}

@@ -1,0 +1,323 @@
+//! Policies: mlp, nervenet and individual, each with a Gaussian head and a value MLP.
+//!
+//! A [`Policy`] is a pure function of its flat parameters: it holds only the layout. The same
+//! object serves the actor (batched sampling, deterministic mean) and the learner (forward with
+//! caches, backward). Observations given to it are already normalised.
+
+mod gaussian;
+mod graphnet;
+
+pub use gaussian::{entropy, log_prob, log_prob_backward};
+pub use graphnet::{GraphCache, GraphNet, GraphVariant, Head};
+
+use crate::env::ObsLayout;
+use crate::nn::{Float, Init, Mlp, MlpCache, ParamLayout};
+use crate::rng::Rng;
+use crate::robot::JointGraph;
+use std::fmt;
+use std::str::FromStr;
+
+/// Which policy architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyKind {
+    Mlp,
+    NerveNet,
+    Individual,
+}
+
+impl PolicyKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Mlp => "mlp",
+            PolicyKind::NerveNet => "nervenet",
+            PolicyKind::Individual => "individual",
+        }
+    }
+}
+
+impl fmt::Display for PolicyKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for PolicyKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mlp" => Ok(PolicyKind::Mlp),
+            "nervenet" => Ok(PolicyKind::NerveNet),
+            "individual" => Ok(PolicyKind::Individual),
+            other => Err(format!(
+                "unknown policy '{other}' (mlp, nervenet or individual)"
+            )),
+        }
+    }
+}
+
+/// The per-joint head of the `individual` policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HeadKind {
+    /// One linear map A_u per joint (the paper's method).
+    Linear,
+    /// One k → 32 → 1 tanh MLP per joint.
+    Mlp,
+}
+
+impl HeadKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            HeadKind::Linear => "linear",
+            HeadKind::Mlp => "mlp",
+        }
+    }
+}
+
+impl FromStr for HeadKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "linear" => Ok(HeadKind::Linear),
+            "mlp" => Ok(HeadKind::Mlp),
+            other => Err(format!("unknown head '{other}' (linear or mlp)")),
+        }
+    }
+}
+
+/// Everything that fixes a policy's architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolicySpec {
+    pub kind: PolicyKind,
+    /// Feature dimension k (`--feature-dim`).
+    pub k: usize,
+    /// Only meaningful for `individual`.
+    pub head: HeadKind,
+}
+
+/// Exact parameter counts by component.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct ParamCounts {
+    pub total: usize,
+    pub policy_total: usize,
+    pub encoder: usize,
+    pub propagation: usize,
+    pub heads: usize,
+    pub log_std: usize,
+    pub value: usize,
+}
+
+#[derive(Clone, Debug)]
+enum Body {
+    Mlp(Mlp),
+    Graph(GraphNet),
+}
+
+/// A policy and its value function over one flat parameter buffer.
+#[derive(Clone, Debug)]
+pub struct Policy {
+    pub spec: PolicySpec,
+    pub layout: ParamLayout,
+    body: Body,
+    value: Mlp,
+    log_std: usize,
+    pub obs_dim: usize,
+    pub n_act: usize,
+}
+
+/// A training forward pass: means, values and what backward needs.
+pub struct Forward<T> {
+    pub mu: Vec<T>,
+    pub value: Vec<T>,
+    body: BodyCache<T>,
+    vcache: MlpCache<T>,
+}
+
+enum BodyCache<T> {
+    Mlp(MlpCache<T>),
+    Graph(GraphCache<T>),
+}
+
+/// Inference runs in chunks of this many rows (the last one zero-padded), so every matmul has
+/// the same shape whatever the batch: then a row's result is bitwise independent of how the
+/// rows were batched. faer picks its kernel by shape, so this is what makes the guarantee hold.
+pub const INFER_ROWS: usize = 8;
+
+impl Policy {
+    pub fn new(
+        spec: PolicySpec,
+        graph: &JointGraph,
+        obs: &ObsLayout,
+        n_act: usize,
+    ) -> Result<Self, String> {
+        if spec.k == 0 {
+            return Err("feature dimension must be at least 1".into());
+        }
+        let mut layout = ParamLayout::default();
+        let obs_dim = obs.dim;
+        let body = match spec.kind {
+            PolicyKind::Mlp => Body::Mlp(Mlp::new(
+                &mut layout,
+                "encoder",
+                &[obs_dim, spec.k, spec.k, n_act],
+                0.01,
+                false,
+            )),
+            PolicyKind::NerveNet => Body::Graph(GraphNet::new(
+                &mut layout,
+                graph,
+                obs,
+                spec.k,
+                GraphVariant::NerveNet,
+            )),
+            PolicyKind::Individual => Body::Graph(GraphNet::new(
+                &mut layout,
+                graph,
+                obs,
+                spec.k,
+                GraphVariant::Individual {
+                    mlp_head: spec.head == HeadKind::Mlp,
+                },
+            )),
+        };
+        let log_std = layout.add("log_std", &[n_act], Init::Const(0.0));
+        let value = Mlp::new(&mut layout, "value", &[obs_dim, 64, 64, 1], 1.0, false);
+        Ok(Policy {
+            spec,
+            layout,
+            body,
+            value,
+            log_std,
+            obs_dim,
+            n_act,
+        })
+    }
+
+    pub fn num_params(&self) -> usize {
+        self.layout.len()
+    }
+
+    /// Fresh parameters from `seed` (orthogonal weights, zero biases, log-std 0).
+    pub fn init_params(&self, seed: u64) -> Vec<f32> {
+        self.layout.init(&mut Rng::new(seed))
+    }
+
+    pub fn counts(&self) -> ParamCounts {
+        let c = |p: &str| self.layout.count_prefix(p);
+        let mut counts = ParamCounts {
+            total: self.layout.len(),
+            policy_total: self.layout.len() - c("value."),
+            encoder: c("encoder."),
+            propagation: c("propagation."),
+            heads: c("head."),
+            log_std: c("log_std"),
+            value: c("value."),
+        };
+        if let Body::Mlp(m) = &self.body {
+            // The MLP policy's last layer is its action head.
+            let last = m.layers.last().expect("layers");
+            let head = last.n_in * last.n_out + last.n_out;
+            counts.encoder -= head;
+            counts.heads = head;
+        }
+        counts
+    }
+
+    pub fn log_std<'a, T>(&self, p: &'a [T]) -> &'a [T] {
+        &p[self.log_std..self.log_std + self.n_act]
+    }
+
+    pub fn log_std_offset(&self) -> usize {
+        self.log_std
+    }
+
+    /// Training forward over `rows` normalised observations.
+    pub fn forward<T: Float>(&self, p: &[T], obs: &[T], rows: usize) -> Forward<T> {
+        let (mu, body) = self.body_forward(p, obs, rows);
+        let vcache = self.value.forward(p, obs.to_vec(), rows);
+        Forward {
+            mu,
+            value: vcache.output().to_vec(),
+            body,
+            vcache,
+        }
+    }
+
+    fn body_forward<T: Float>(&self, p: &[T], obs: &[T], rows: usize) -> (Vec<T>, BodyCache<T>) {
+        match &self.body {
+            Body::Mlp(m) => {
+                let c = m.forward(p, obs.to_vec(), rows);
+                (c.output().to_vec(), BodyCache::Mlp(c))
+            }
+            Body::Graph(g) => {
+                let (mu, c) = g.forward(p, obs, rows);
+                (mu, BodyCache::Graph(c))
+            }
+        }
+    }
+
+    /// Accumulates into `g` the gradients for dμ (rows × n_act) and dV (rows). The log-std
+    /// gradient is the caller's, since it does not flow through the body.
+    pub fn backward<T: Float>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        f: &Forward<T>,
+        dmu: &[T],
+        dvalue: Vec<T>,
+    ) {
+        match (&self.body, &f.body) {
+            (Body::Mlp(m), BodyCache::Mlp(c)) => {
+                m.backward(p, g, c, dmu.to_vec(), false);
+            }
+            (Body::Graph(net), BodyCache::Graph(c)) => net.backward(p, g, c, dmu),
+            _ => unreachable!("cache from another body"),
+        }
+        self.value.backward(p, g, &f.vcache, dvalue, false);
+    }
+
+    /// Values of `rows` normalised observations (learner side; not batch-invariant).
+    pub fn values(&self, p: &[f32], obs: &[f32], rows: usize) -> Vec<f32> {
+        self.value.forward(p, obs.to_vec(), rows).output().to_vec()
+    }
+
+    /// The deterministic mean action, bitwise independent of how rows are batched.
+    pub fn mean(&self, p: &[f32], obs: &[f32], rows: usize) -> Vec<f32> {
+        let mut out = Vec::with_capacity(rows * self.n_act);
+        let mut chunk = vec![0.0f32; INFER_ROWS * self.obs_dim];
+        for start in (0..rows).step_by(INFER_ROWS) {
+            let n = INFER_ROWS.min(rows - start);
+            chunk.fill(0.0);
+            chunk[..n * self.obs_dim]
+                .copy_from_slice(&obs[start * self.obs_dim..(start + n) * self.obs_dim]);
+            let (mu, _) = self.body_forward(p, &chunk, INFER_ROWS);
+            out.extend_from_slice(&mu[..n * self.n_act]);
+        }
+        out
+    }
+
+    /// Samples one action per row, row `i` drawing from `rngs[i]`; returns (actions, log π).
+    /// Actions are unclipped; the env clips them.
+    pub fn sample(
+        &self,
+        p: &[f32],
+        obs: &[f32],
+        rows: usize,
+        rngs: &mut [Rng],
+    ) -> (Vec<f32>, Vec<f32>) {
+        let mu = self.mean(p, obs, rows);
+        let ls = self.log_std(p);
+        let mut actions = mu.clone();
+        let mut logp = Vec::with_capacity(rows);
+        for (b, rng) in rngs.iter_mut().enumerate().take(rows) {
+            let row = &mut actions[b * self.n_act..(b + 1) * self.n_act];
+            for (i, a) in row.iter_mut().enumerate() {
+                *a += ls[i].exp() * rng.normal() as f32;
+            }
+            logp.push(log_prob(row, &mu[b * self.n_act..(b + 1) * self.n_act], ls));
+        }
+        (actions, logp)
+    }
+}
+
+#[cfg(test)]
+mod tests;
