@@ -6,11 +6,14 @@
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
 //! - [`rng`]: the deterministic random streams every seed goes through.
 
+pub mod checkpoint;
 pub mod env;
 pub mod nn;
+pub mod norm;
 pub mod policy;
 pub mod rng;
 pub mod robot;
+pub mod rollout;
 
 /// The everyday types.
 pub mod prelude {

@@ -1,13 +1,23 @@
 //! `describe`: the graph, observation layout and action bounds of a task.
 
 use ganglion_common::env::{Env, EnvKind};
+use ganglion_common::policy::{Policy, PolicySpec};
 use ganglion_common::robot::NodeType;
 use serde_json::json;
 
-pub fn run(kind: EnvKind, as_json: bool) -> anyhow::Result<()> {
+pub fn run(kind: EnvKind, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
     let env = kind.make();
+    let policy = spec
+        .map(|s| Policy::new(s, env.graph(), env.layout(), env.action_dim()))
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
     if as_json {
-        println!("{}", to_json(env.as_ref()));
+        let mut j = to_json(env.as_ref());
+        if let Some(p) = &policy {
+            j["policy"] = json!({"kind": p.spec.kind.name(), "feature_dim": p.spec.k, "head": p.spec.head.name()});
+            j["params"] = serde_json::to_value(p.counts())?;
+        }
+        println!("{j}");
         return Ok(());
     }
     let g = env.graph();
@@ -57,6 +67,22 @@ pub fn run(kind: EnvKind, as_json: bool) -> anyhow::Result<()> {
         layout.type_width(NodeType::Root),
         layout.type_width(NodeType::Joint)
     );
+    if let Some(p) = &policy {
+        let c = p.counts();
+        println!(
+            "\n{} k={} head={}: {} parameters ({} policy): encoder {}, propagation {}, heads {}, log_std {}, value {}",
+            p.spec.kind,
+            p.spec.k,
+            p.spec.head.name(),
+            c.total,
+            c.policy_total,
+            c.encoder,
+            c.propagation,
+            c.heads,
+            c.log_std,
+            c.value
+        );
+    }
     Ok(())
 }
 

@@ -4,11 +4,18 @@
 //! and prints. The robots, envs and everything else live in `ganglion-common`.
 
 mod bench;
+mod config;
 mod describe;
+mod eval;
+mod ppo;
 mod rollout;
+mod run;
+mod train;
 
 use clap::{Parser, Subcommand};
 use ganglion_common::env::EnvKind;
+use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -24,11 +31,68 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print a robot's joint graph, observation layout and action bounds.
+    /// Train a policy with PPO and write metrics and checkpoints into a run folder.
+    ///
+    /// The defaults train the paper's method (individual features, linear per-joint heads,
+    /// k = 4) on the PR2 reach task for 1M steps, in-process.
+    Train {
+        /// The task: pr2 or centipede.
+        #[arg(long, default_value = "pr2", value_parser = parse_env)]
+        env: EnvKind,
+        #[command(flatten)]
+        policy: PolicyArgs,
+        /// Env steps to train for, rounded up to whole iterations.
+        #[arg(long, default_value_t = 1_000_000)]
+        steps: u64,
+        /// Run seed: weights, env episodes and action noise all derive from it.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run folder (default recordings/<env>-<policy>-k<K>-<UTC time>/).
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
+        /// Actor processes; 0 collects in this process.
+        #[arg(long, default_value_t = 0)]
+        actors: usize,
+        /// Envs stepped together when collecting in-process.
+        #[arg(long, default_value_t = 8)]
+        envs: usize,
+        /// TOML file overriding PPO settings (keys as in the run's config.toml [ppo] table).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// End with one JSON summary line on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate a checkpoint with the deterministic mean action on fresh seeds.
+    Eval {
+        /// A checkpoint written by train (checkpoints/ckpt-*.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Episodes to run.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Seed of the evaluation episodes (distinct from every training stream).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a robot's joint graph, observation layout and action bounds, and with --policy
+    /// the policy's exact parameter counts.
     Describe {
         /// The task: pr2 or centipede.
         #[arg(long, value_parser = parse_env)]
         env: EnvKind,
+        /// Also count the parameters of this policy: mlp, nervenet or individual.
+        #[arg(long, value_parser = parse_policy)]
+        policy: Option<PolicyKind>,
+        /// Feature dimension k of the policy.
+        #[arg(long, default_value_t = 64)]
+        feature_dim: usize,
+        /// Per-joint head of `individual`: linear or mlp.
+        #[arg(long, default_value = "linear", value_parser = parse_head)]
+        head: HeadKind,
         /// Print one JSON object on one line instead of a table.
         #[arg(long)]
         json: bool,
@@ -74,13 +138,80 @@ enum BenchWhat {
     },
 }
 
+/// The policy architecture, shared by train and describe.
+#[derive(clap::Args)]
+struct PolicyArgs {
+    /// Policy: individual (the paper's method), nervenet or mlp.
+    #[arg(long, default_value = "individual", value_parser = parse_policy)]
+    policy: PolicyKind,
+    /// Feature dimension k.
+    #[arg(long, default_value_t = 4)]
+    feature_dim: usize,
+    /// Per-joint head of `individual`: linear (A_u) or mlp.
+    #[arg(long, default_value = "linear", value_parser = parse_head)]
+    head: HeadKind,
+}
+
 fn parse_env(s: &str) -> Result<EnvKind, String> {
+    s.parse()
+}
+
+fn parse_policy(s: &str) -> Result<PolicyKind, String> {
+    s.parse()
+}
+
+fn parse_head(s: &str) -> Result<HeadKind, String> {
     s.parse()
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Describe { env, json } => describe::run(env, json),
+        Command::Train {
+            env,
+            policy,
+            steps,
+            seed,
+            run_dir,
+            actors,
+            envs,
+            config,
+            json,
+        } => train::run(train::TrainArgs {
+            env,
+            spec: PolicySpec {
+                kind: policy.policy,
+                k: policy.feature_dim,
+                head: policy.head,
+            },
+            steps,
+            seed,
+            run_dir,
+            actors,
+            envs,
+            config,
+            json,
+        }),
+        Command::Eval {
+            checkpoint,
+            episodes,
+            seed,
+            json,
+        } => eval::run(&checkpoint, episodes, seed, json),
+        Command::Describe {
+            env,
+            policy,
+            feature_dim,
+            head,
+            json,
+        } => describe::run(
+            env,
+            policy.map(|kind| PolicySpec {
+                kind,
+                k: feature_dim,
+                head,
+            }),
+            json,
+        ),
         Command::Bench {
             what:
                 BenchWhat::Sim {

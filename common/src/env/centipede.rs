@@ -288,4 +288,7 @@ impl Env for Centipede {
     fn link_poses(&self, out: &mut Vec<Pose3>) {
         self.core.link_poses(out)
     }
+    fn task_metric(&self) -> f32 {
+        self.front_x()
+    }
 }

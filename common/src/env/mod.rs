@@ -115,6 +115,9 @@ pub trait Env: Send {
     fn link_names(&self) -> Vec<String>;
     /// Every rigid link's pose, for recording.
     fn link_poses(&self, out: &mut Vec<Pose3>);
+    /// The task's own progress measure: pr2, the end-to-target distance in metres;
+    /// centipede, the front torso's x in metres.
+    fn task_metric(&self) -> f32;
 
     /// Node `node`'s slice of the observation.
     fn node_obs(&self, node: NodeId) -> &[f32] {

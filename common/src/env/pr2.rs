@@ -222,6 +222,9 @@ impl Env for Pr2Reach {
     fn link_poses(&self, out: &mut Vec<Pose3>) {
         self.core.link_poses(out)
     }
+    fn task_metric(&self) -> f32 {
+        self.distance()
+    }
 }
 
 impl Pr2Reach {

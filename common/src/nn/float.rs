@@ -32,13 +32,37 @@ pub trait Float:
     fn is_finite(self) -> bool;
     fn max(self, other: Self) -> Self;
     fn min(self, other: Self) -> Self;
+    /// σ(x) = ½ + ½·tanh(x/2), which shares the fast tanh.
     fn sigmoid(self) -> Self {
-        Self::ONE / (Self::ONE + (-self).exp())
+        let half = Self::from_f64(0.5);
+        half + half * (half * self).tanh()
     }
 }
 
+/// tanh for f32 as a rational function (Eigen's `generic_fast_tanh_float`), accurate to a few
+/// ulp. libm's `tanhf` goes through `expm1f` and took three quarters of a training run.
+#[inline(always)]
+fn fast_tanh_f32(x_in: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    // Branch-free, so loops over slices vectorise.
+    let x = x_in.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let mut p = x2 * -2.760_768_5e-16 + 2.000_187_9e-13;
+    p = x2 * p + -8.604_671_5e-11;
+    p = x2 * p + 5.122_297e-8;
+    p = x2 * p + 1.485_722_4e-5;
+    p = x2 * p + 6.372_619_3e-4;
+    p = x2 * p + 4.893_524_6e-3;
+    p *= x;
+    let mut q = x2 * 1.198_258_4e-6 + 1.185_347_1e-4;
+    q = x2 * q + 2.268_434_6e-3;
+    q = x2 * q + 4.893_525e-3;
+    let r = p / q;
+    if x.abs() < 0.0004 { x } else { r }
+}
+
 macro_rules! impl_float {
-    ($t:ty) => {
+    ($t:ty, $tanh:expr) => {
         impl Float for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -48,8 +72,9 @@ macro_rules! impl_float {
             fn to_f64(self) -> f64 {
                 self as f64
             }
+            #[inline(always)]
             fn tanh(self) -> Self {
-                <$t>::tanh(self)
+                $tanh(self)
             }
             fn exp(self) -> Self {
                 <$t>::exp(self)
@@ -73,5 +98,20 @@ macro_rules! impl_float {
     };
 }
 
-impl_float!(f32);
-impl_float!(f64);
+impl_float!(f32, fast_tanh_f32);
+impl_float!(f64, f64::tanh);
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_tanh_is_within_a_few_ulp() {
+        let mut worst = 0.0f64;
+        for i in -200_000..=200_000 {
+            let x = i as f32 * 5e-5;
+            let exact = (x as f64).tanh();
+            let err = ((super::fast_tanh_f32(x) as f64) - exact).abs() / exact.abs().max(1e-30);
+            worst = worst.max(err);
+        }
+        assert!(worst < 1e-6, "worst relative error {worst}");
+    }
+}

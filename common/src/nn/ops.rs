@@ -54,8 +54,8 @@ pub fn add_col_sums<T: Float>(g: &mut [T], dy: &[T]) {
 }
 
 pub fn tanh_inplace<T: Float>(y: &mut [T]) {
-    for v in y {
-        *v = v.tanh();
+    for v in y.iter_mut() {
+        *v = Float::tanh(*v);
     }
 }
 

@@ -1,0 +1,127 @@
+//! Running mean and variance (the parallel-merge form used by CleanRL's normalisers).
+//!
+//! Statistics are f64 and folded in one fixed order, so they are the same for any actor split.
+
+/// Running statistics of a vector quantity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunningStats {
+    pub mean: Vec<f64>,
+    pub var: Vec<f64>,
+    /// Samples folded so far (starts at 1e-4, as gym's RunningMeanStd).
+    pub count: f64,
+}
+
+impl RunningStats {
+    pub fn new(dim: usize) -> Self {
+        RunningStats {
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+            count: 1e-4,
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Folds `rows` samples (row-major `rows × dim`) into the statistics.
+    pub fn update(&mut self, xs: &[f32], rows: usize) {
+        if rows == 0 {
+            return;
+        }
+        let d = self.dim();
+        let n = rows as f64;
+        let mut bmean = vec![0.0; d];
+        for row in xs.chunks_exact(d) {
+            for (m, x) in bmean.iter_mut().zip(row) {
+                *m += *x as f64;
+            }
+        }
+        bmean.iter_mut().for_each(|m| *m /= n);
+        let mut bvar = vec![0.0; d];
+        for row in xs.chunks_exact(d) {
+            for j in 0..d {
+                let e = row[j] as f64 - bmean[j];
+                bvar[j] += e * e;
+            }
+        }
+        bvar.iter_mut().for_each(|v| *v /= n);
+        let tot = self.count + n;
+        for j in 0..d {
+            let delta = bmean[j] - self.mean[j];
+            let m2 = self.var[j] * self.count + bvar[j] * n + delta * delta * self.count * n / tot;
+            self.mean[j] += delta * n / tot;
+            self.var[j] = m2 / tot;
+        }
+        self.count = tot;
+    }
+
+    /// A frozen f32 normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`.
+    pub fn normaliser(&self, clip: f32) -> Normaliser {
+        Normaliser {
+            mean: self.mean.iter().map(|m| *m as f32).collect(),
+            inv_std: self
+                .var
+                .iter()
+                .map(|v| (1.0 / (v + 1e-8).sqrt()) as f32)
+                .collect(),
+            clip,
+        }
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.count.is_finite() && self.mean.iter().chain(&self.var).all(|x| x.is_finite())
+    }
+}
+
+/// Observation normalisation with statistics frozen for one weights version.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Normaliser {
+    pub mean: Vec<f32>,
+    pub inv_std: Vec<f32>,
+    pub clip: f32,
+}
+
+impl Normaliser {
+    /// Normalises `raw` (rows × dim) into `out`.
+    pub fn apply(&self, raw: &[f32], out: &mut [f32]) {
+        let d = self.mean.len();
+        for (i, (o, x)) in out.iter_mut().zip(raw).enumerate() {
+            let j = i % d;
+            *o = ((x - self.mean[j]) * self.inv_std[j]).clamp(-self.clip, self.clip);
+        }
+    }
+
+    pub fn apply_vec(&self, raw: &[f32]) -> Vec<f32> {
+        let mut out = vec![0.0; raw.len()];
+        self.apply(raw, &mut out);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merged_batches_equal_one_pass_statistics() {
+        let xs: Vec<f32> = (0..40)
+            .map(|i| ((i * 7919) % 23) as f32 * 0.5 - 3.0)
+            .collect();
+        let mut a = RunningStats::new(2);
+        a.count = 0.0;
+        a.update(&xs, 20);
+        let mut b = RunningStats::new(2);
+        b.count = 0.0;
+        b.update(&xs[..16], 8);
+        b.update(&xs[16..], 12);
+        for j in 0..2 {
+            assert!((a.mean[j] - b.mean[j]).abs() < 1e-12);
+            assert!((a.var[j] - b.var[j]).abs() < 1e-12);
+            let col: Vec<f64> = xs.iter().skip(j).step_by(2).map(|x| *x as f64).collect();
+            let m = col.iter().sum::<f64>() / 20.0;
+            let v = col.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 20.0;
+            assert!((a.mean[j] - m).abs() < 1e-12 && (a.var[j] - v).abs() < 1e-12);
+        }
+    }
+}

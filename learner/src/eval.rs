@@ -1,0 +1,145 @@
+//! `eval`: offline evaluation of a checkpoint with the deterministic mean action.
+
+use crate::run::RunFile;
+use anyhow::Context;
+use ganglion_common::checkpoint;
+use ganglion_common::env::EnvKind;
+use ganglion_common::policy::Policy;
+use ganglion_common::rng::derive_seed;
+use serde_json::json;
+use std::path::Path;
+
+/// Stream key of evaluation episode seeds, distinct from every training stream.
+const STREAM_EVAL: u64 = 0xE7A1;
+/// Success threshold of the reach task, metres.
+const SUCCESS_M: f64 = 0.05;
+/// Envs evaluated side by side (inference is batched across them).
+const BATCH: usize = 16;
+
+struct Episode {
+    ret: f64,
+    len: usize,
+    /// pr2: final distance; centipede: forward speed.
+    metric: f64,
+}
+
+pub fn run(path: &Path, episodes: usize, seed: u64, as_json: bool) -> anyhow::Result<()> {
+    anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
+    let meta = checkpoint::read_meta(path)?;
+    let run = RunFile::from_toml(
+        &meta.config,
+        &format!("{}: metadata 'config'", path.display()),
+    )?;
+    let kind = run.env_kind()?;
+    let probe = kind.make();
+    let policy = Policy::new(
+        run.spec()?,
+        probe.graph(),
+        probe.layout(),
+        probe.action_dim(),
+    )
+    .map_err(anyhow::Error::msg)?;
+    let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
+        .with_context(|| "cannot evaluate")?;
+    let norm = ck.obs_stats.normaliser(run.ppo.obs_clip as f32);
+    let mut results = Vec::with_capacity(episodes);
+    let mut next = 0usize;
+    while next < episodes {
+        let n = BATCH.min(episodes - next);
+        results.extend(run_batch(kind, &policy, &ck.params, &norm, seed, next, n));
+        next += n;
+    }
+    report(kind, &results, path, as_json);
+    Ok(())
+}
+
+fn run_batch(
+    kind: EnvKind,
+    policy: &Policy,
+    params: &[f32],
+    norm: &ganglion_common::norm::Normaliser,
+    seed: u64,
+    first: usize,
+    n: usize,
+) -> Vec<Episode> {
+    let mut envs: Vec<_> = (0..n).map(|_| kind.make()).collect();
+    let mut start_metric = vec![0.0f64; n];
+    for (i, e) in envs.iter_mut().enumerate() {
+        e.reset(derive_seed(seed, &[STREAM_EVAL, (first + i) as u64]));
+        start_metric[i] = e.task_metric() as f64;
+    }
+    let a = policy.n_act;
+    let mut out: Vec<Option<Episode>> = (0..n).map(|_| None).collect();
+    let mut rets = vec![0.0f64; n];
+    while out.iter().any(Option::is_none) {
+        let live: Vec<usize> = (0..n).filter(|i| out[*i].is_none()).collect();
+        let raw: Vec<f32> = live.iter().flat_map(|&i| envs[i].obs().to_vec()).collect();
+        let mu = policy.mean(params, &norm.apply_vec(&raw), live.len());
+        for (j, &i) in live.iter().enumerate() {
+            let o = envs[i]
+                .step(&mu[j * a..(j + 1) * a])
+                .expect("policy means are finite");
+            rets[i] += o.reward as f64;
+            if o.done() {
+                let len = envs[i].t();
+                let m = envs[i].task_metric() as f64;
+                let metric = match kind {
+                    EnvKind::Pr2 => m,
+                    EnvKind::Centipede => {
+                        (m - start_metric[i]) / (len as f64 * envs[i].dt() as f64)
+                    }
+                };
+                out[i] = Some(Episode {
+                    ret: rets[i],
+                    len,
+                    metric,
+                });
+            }
+        }
+    }
+    out.into_iter().map(|e| e.expect("finished")).collect()
+}
+
+fn mean_std(xs: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = xs.clone().count() as f64;
+    let m = xs.clone().sum::<f64>() / n;
+    let v = xs.map(|x| (x - m).powi(2)).sum::<f64>() / n;
+    (m, v.sqrt())
+}
+
+fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
+    let (mr, sr) = mean_std(eps.iter().map(|e| e.ret));
+    let (ml, _) = mean_std(eps.iter().map(|e| e.len as f64));
+    let (mm, _) = mean_std(eps.iter().map(|e| e.metric));
+    let mut j = json!({
+        "checkpoint": path.display().to_string(),
+        "episodes": eps.len(),
+        "mean_return": mr,
+        "std_return": sr,
+        "mean_length": ml,
+    });
+    match kind {
+        EnvKind::Pr2 => {
+            let success =
+                eps.iter().filter(|e| e.metric < SUCCESS_M).count() as f64 / eps.len() as f64;
+            j["mean_final_distance"] = json!(mm);
+            j["success_rate"] = json!(success);
+        }
+        EnvKind::Centipede => j["mean_forward_speed"] = json!(mm),
+    }
+    if as_json {
+        println!("{j}");
+        return;
+    }
+    println!(
+        "{} episodes: return {mr:.3} ± {sr:.3}, length {ml:.1}",
+        eps.len()
+    );
+    match kind {
+        EnvKind::Pr2 => println!(
+            "mean final distance {mm:.4} m, success rate (< {SUCCESS_M} m) {:.2}",
+            j["success_rate"]
+        ),
+        EnvKind::Centipede => println!("mean forward speed {mm:.3} m/s"),
+    }
+}

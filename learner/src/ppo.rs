@@ -1,0 +1,354 @@
+//! PPO, in the order it runs (after CleanRL's `ppo_continuous_action.py`).
+//!
+//! One iteration: the rollout was collected with θ and the frozen normaliser of this weights
+//! version; then
+//! 1. normalise the batch's raw observations with those same frozen statistics;
+//! 2. compute V(s_t), V of each truncated episode's final observation and V(s_T);
+//! 3. scale rewards by the frozen running std of the discounted return;
+//! 4. GAE: δ_t = r_t + γ·V_next·(1 − terminated_t) − V(s_t), A_t = δ_t + γλ(1 − done_t)·A_{t+1},
+//!    where V_next is V(s_{t+1}), or V(final obs) when the episode was truncated at t;
+//! 5. for each epoch, for each shuffled minibatch: clipped surrogate + value loss, backward,
+//!    a finite check, global-norm clipping, Adam;
+//! 6. only then fold the batch's raw observations and returns into the running statistics.
+
+use crate::config::PpoConfig;
+use ganglion_common::nn::{Adam, Float, clip_grad_norm};
+use ganglion_common::norm::{Normaliser, RunningStats};
+use ganglion_common::policy::{Policy, entropy, log_prob, log_prob_backward};
+use ganglion_common::rng::Rng;
+use ganglion_common::rollout::Rollout;
+
+/// Everything that evolves during training, and so goes into a checkpoint.
+#[derive(Clone, Debug)]
+pub struct LearnerState {
+    /// θ: policy and value parameters.
+    pub params: Vec<f32>,
+    pub adam: Adam,
+    /// Running statistics of raw observations.
+    pub obs_stats: RunningStats,
+    /// Running statistics of the discounted return (reward scaling).
+    pub ret_stats: RunningStats,
+    /// Discounted return in progress, per global env.
+    pub ret_acc: Vec<f64>,
+    /// Minibatch shuffling.
+    pub rng: Rng,
+    /// Env steps so far.
+    pub step: u64,
+    /// Iterations completed.
+    pub iteration: u64,
+}
+
+/// Diagnostics of one update, averaged over its minibatches.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UpdateStats {
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_frac: f64,
+    pub explained_var: f64,
+    pub grad_norm: f64,
+    /// Minibatch updates skipped because the loss or a gradient was not finite.
+    pub skipped: usize,
+}
+
+/// One minibatch, already normalised.
+pub struct Minibatch<T> {
+    pub obs: Vec<T>,
+    pub actions: Vec<T>,
+    pub old_logp: Vec<T>,
+    pub adv: Vec<T>,
+    pub returns: Vec<T>,
+    pub rows: usize,
+}
+
+/// Loss terms of one minibatch.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Losses {
+    pub total: f64,
+    pub pg_loss: f64,
+    pub v_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_frac: f64,
+}
+
+/// Generalised advantage estimates and returns for one env's sequence.
+/// `next_values[t]` is the value of what follows step t (see the module docs).
+pub fn gae(
+    rewards: &[f64],
+    values: &[f64],
+    next_values: &[f64],
+    terminated: &[bool],
+    done: &[bool],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = rewards.len();
+    let mut adv = vec![0.0; n];
+    let mut last = 0.0;
+    for t in (0..n).rev() {
+        let not_term = if terminated[t] { 0.0 } else { 1.0 };
+        let not_done = if done[t] { 0.0 } else { 1.0 };
+        let delta = rewards[t] + gamma * next_values[t] * not_term - values[t];
+        last = delta + gamma * lambda * not_done * last;
+        adv[t] = last;
+    }
+    let returns = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, returns)
+}
+
+/// The PPO loss of a minibatch and its gradient with respect to θ:
+/// L = mean(max(−A·ρ, −A·clip(ρ, 1 ± ε))) + c_v·½·mean((V − R)²) − c_e·H, ρ = exp(log π − log π_old).
+pub fn minibatch_loss<T: Float>(
+    policy: &Policy,
+    theta: &[T],
+    mb: &Minibatch<T>,
+    cfg: &PpoConfig,
+) -> (Losses, Vec<T>) {
+    let n = mb.rows;
+    let a = policy.n_act;
+    let f = policy.forward(theta, &mb.obs, n);
+    let log_std = policy.log_std(theta).to_vec();
+    let inv_n = T::from_f64(1.0 / n as f64);
+    let (lo, hi) = (T::from_f64(1.0 - cfg.clip), T::from_f64(1.0 + cfg.clip));
+    let mut dmu = vec![T::ZERO; n * a];
+    let mut dlog_std = vec![T::ZERO; a];
+    let mut losses = Losses::default();
+    for b in 0..n {
+        let (act, mu) = (&mb.actions[b * a..(b + 1) * a], &f.mu[b * a..(b + 1) * a]);
+        let logp = log_prob(act, mu, &log_std);
+        let log_ratio = logp - mb.old_logp[b];
+        let ratio = log_ratio.exp();
+        let adv = mb.adv[b];
+        let pg1 = -adv * ratio;
+        let pg2 = -adv * ratio.max(lo).min(hi);
+        let unclipped = pg1 >= pg2;
+        losses.pg_loss += (if unclipped { pg1 } else { pg2 }).to_f64();
+        losses.approx_kl += ((ratio - T::ONE) - log_ratio).to_f64();
+        if ratio < lo || ratio > hi {
+            losses.clip_frac += 1.0;
+        }
+        if unclipped {
+            // ∂pg1/∂log π = −A·ρ.
+            let w = -adv * ratio * inv_n;
+            log_prob_backward(
+                act,
+                mu,
+                &log_std,
+                w,
+                &mut dmu[b * a..(b + 1) * a],
+                &mut dlog_std,
+            );
+        }
+    }
+    let vf = T::from_f64(cfg.vf_coef);
+    let dv: Vec<T> = (0..n)
+        .map(|b| {
+            let d = f.value[b] - mb.returns[b];
+            losses.v_loss += 0.5 * (d * d).to_f64();
+            vf * d * inv_n
+        })
+        .collect();
+    let mut grad = vec![T::ZERO; theta.len()];
+    policy.backward(theta, &mut grad, &f, &dmu, dv);
+    let ent_c = T::from_f64(cfg.ent_coef);
+    let off = policy.log_std_offset();
+    for i in 0..a {
+        // ∂H/∂log σ_i = 1.
+        grad[off + i] += dlog_std[i] - ent_c;
+    }
+    let nf = n as f64;
+    losses.pg_loss /= nf;
+    losses.v_loss /= nf;
+    losses.approx_kl /= nf;
+    losses.clip_frac /= nf;
+    losses.entropy = entropy(&log_std).to_f64();
+    losses.total = losses.pg_loss + cfg.vf_coef * losses.v_loss - cfg.ent_coef * losses.entropy;
+    (losses, grad)
+}
+
+/// Runs steps 1–6 on `r`, collected with `state.params` under `norm`.
+pub fn update(
+    policy: &Policy,
+    cfg: &PpoConfig,
+    state: &mut LearnerState,
+    r: &Rollout,
+    norm: &Normaliser,
+    lr: f64,
+) -> UpdateStats {
+    let (n_envs, n_steps, d, a) = (r.n_envs, r.n_steps, r.obs_dim, r.n_act);
+    let batch = n_envs * n_steps;
+
+    // 1. Normalise with the frozen statistics the actors used.
+    let b_obs = norm.apply_vec(&r.obs);
+
+    // 2. Values.
+    let b_values: Vec<f64> = policy
+        .values(&state.params, &b_obs, batch)
+        .iter()
+        .map(|v| *v as f64)
+        .collect();
+    let next_v: Vec<f64> = policy
+        .values(&state.params, &norm.apply_vec(&r.next_obs), n_envs)
+        .iter()
+        .map(|v| *v as f64)
+        .collect();
+    let trunc_idx: Vec<usize> = (0..batch).filter(|&i| r.truncated[i]).collect();
+    let trunc_obs: Vec<f32> = trunc_idx
+        .iter()
+        .flat_map(|&i| r.final_obs[i * d..(i + 1) * d].iter().copied())
+        .collect();
+    let trunc_v = policy.values(&state.params, &norm.apply_vec(&trunc_obs), trunc_idx.len());
+
+    // 3. Reward scaling by the frozen std of the discounted return.
+    let scale = if cfg.scale_rewards {
+        1.0 / (state.ret_stats.var[0] + 1e-8).sqrt()
+    } else {
+        1.0
+    };
+
+    // 4. GAE, per env.
+    let mut b_adv = vec![0.0f64; batch];
+    let mut b_returns = vec![0.0f64; batch];
+    for e in 0..n_envs {
+        let span = e * n_steps..(e + 1) * n_steps;
+        let rewards: Vec<f64> = r.rewards[span.clone()]
+            .iter()
+            .map(|x| *x as f64 * scale)
+            .collect();
+        let done: Vec<bool> = span
+            .clone()
+            .map(|i| r.terminated[i] || r.truncated[i])
+            .collect();
+        let next_values: Vec<f64> = span
+            .clone()
+            .map(|i| {
+                if r.truncated[i] {
+                    trunc_v[trunc_idx.binary_search(&i).expect("indexed")] as f64
+                } else if i + 1 < span.end {
+                    b_values[i + 1]
+                } else {
+                    next_v[e]
+                }
+            })
+            .collect();
+        let (adv, ret) = gae(
+            &rewards,
+            &b_values[span.clone()],
+            &next_values,
+            &r.terminated[span.clone()],
+            &done,
+            cfg.gamma,
+            cfg.gae_lambda,
+        );
+        b_adv[span.clone()].copy_from_slice(&adv);
+        b_returns[span].copy_from_slice(&ret);
+    }
+
+    // 5. Epochs of minibatch updates.
+    let mb_len = batch.div_ceil(cfg.minibatches);
+    let mut stats = UpdateStats::default();
+    let mut n_updates = 0usize;
+    let mut b_idx: Vec<usize> = (0..batch).collect();
+    for _epoch in 0..cfg.epochs {
+        shuffle(&mut b_idx, &mut state.rng);
+        for mb_idx in b_idx.chunks(mb_len) {
+            let mut mb_adv: Vec<f32> = mb_idx.iter().map(|&i| b_adv[i] as f32).collect();
+            if cfg.norm_adv && mb_adv.len() > 1 {
+                normalise(&mut mb_adv);
+            }
+            let mb = Minibatch {
+                obs: mb_idx
+                    .iter()
+                    .flat_map(|&i| b_obs[i * d..(i + 1) * d].iter().copied())
+                    .collect(),
+                actions: mb_idx
+                    .iter()
+                    .flat_map(|&i| r.actions[i * a..(i + 1) * a].iter().copied())
+                    .collect(),
+                old_logp: mb_idx.iter().map(|&i| r.logp[i]).collect(),
+                adv: mb_adv,
+                returns: mb_idx.iter().map(|&i| b_returns[i] as f32).collect(),
+                rows: mb_idx.len(),
+            };
+            let (losses, mut grad) = minibatch_loss(policy, &state.params, &mb, cfg);
+            // The NaN guard: a non-finite loss or gradient never reaches θ.
+            if !losses.total.is_finite() || grad.iter().any(|g| !g.is_finite()) {
+                stats.skipped += 1;
+                continue;
+            }
+            stats.grad_norm += clip_grad_norm(&mut grad, cfg.max_grad_norm);
+            state.adam.step(&mut state.params, &grad, lr as f32);
+            stats.policy_loss += losses.pg_loss;
+            stats.value_loss += losses.v_loss;
+            stats.entropy += losses.entropy;
+            stats.approx_kl += losses.approx_kl;
+            stats.clip_frac += losses.clip_frac;
+            n_updates += 1;
+        }
+    }
+    if n_updates > 0 {
+        let k = n_updates as f64;
+        stats.policy_loss /= k;
+        stats.value_loss /= k;
+        stats.entropy /= k;
+        stats.approx_kl /= k;
+        stats.clip_frac /= k;
+        stats.grad_norm /= k;
+    }
+    stats.explained_var = explained_variance(&b_values, &b_returns);
+
+    // 6. Fold the batch into the running statistics, in global env order.
+    state.obs_stats.update(&r.obs, batch);
+    if cfg.scale_rewards {
+        let mut rets = Vec::with_capacity(batch);
+        for e in 0..n_envs {
+            for t in 0..n_steps {
+                let i = r.idx(e, t);
+                state.ret_acc[e] = state.ret_acc[e] * cfg.gamma + r.rewards[i] as f64;
+                rets.push(state.ret_acc[e] as f32);
+                if r.terminated[i] || r.truncated[i] {
+                    state.ret_acc[e] = 0.0;
+                }
+            }
+        }
+        state.ret_stats.update(&rets, rets.len());
+    }
+    state.step += batch as u64;
+    state.iteration += 1;
+    stats
+}
+
+/// Fisher-Yates with the learner's stream.
+fn shuffle(xs: &mut [usize], rng: &mut Rng) {
+    for i in (1..xs.len()).rev() {
+        xs.swap(i, rng.below(i + 1));
+    }
+}
+
+fn normalise(xs: &mut [f32]) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().map(|x| *x as f64).sum::<f64>() / n;
+    let var = xs.iter().map(|x| (*x as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let std = var.sqrt() + 1e-8;
+    xs.iter_mut()
+        .for_each(|x| *x = ((*x as f64 - mean) / std) as f32);
+}
+
+fn explained_variance(values: &[f64], returns: &[f64]) -> f64 {
+    let n = returns.len() as f64;
+    let var = |xs: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = xs.collect();
+        let m = v.iter().sum::<f64>() / n;
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n
+    };
+    let var_r = var(&mut returns.iter().copied());
+    if var_r == 0.0 {
+        return f64::NAN;
+    }
+    1.0 - var(&mut returns.iter().zip(values).map(|(r, v)| r - v)) / var_r
+}
+
+#[cfg(test)]
+mod tests;

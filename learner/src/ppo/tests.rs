@@ -1,0 +1,111 @@
+//! GAE against a hand-computed case, and the PPO loss gradient against finite differences.
+
+use super::*;
+use ganglion_common::env::EnvKind;
+use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+
+#[test]
+fn gae_matches_hand_computation_with_termination_and_truncation() {
+    // t=1 terminates (no bootstrap); t=3 is truncated, bootstrapped from V(final obs) = 2.
+    let rewards = [1.0, 2.0, 3.0, 4.0];
+    let values = [0.5; 4];
+    let next_values = [0.5, 123.0, 0.5, 2.0];
+    let terminated = [false, true, false, false];
+    let done = [false, true, false, true];
+    let (adv, ret) = gae(
+        &rewards,
+        &values,
+        &next_values,
+        &terminated,
+        &done,
+        0.9,
+        0.8,
+    );
+    let expected = [0.95 + 0.72 * 1.5, 1.5, 2.95 + 0.72 * 5.3, 5.3];
+    for t in 0..4 {
+        assert!(
+            (adv[t] - expected[t]).abs() < 1e-12,
+            "A[{t}] = {} vs {}",
+            adv[t],
+            expected[t]
+        );
+        assert!((ret[t] - expected[t] - 0.5).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn ppo_loss_grad_matches_finite_difference_f64() {
+    let env = EnvKind::Pr2.make();
+    let cfg = PpoConfig {
+        ent_coef: 0.01,
+        ..PpoConfig::default()
+    };
+    for kind in [
+        PolicyKind::Mlp,
+        PolicyKind::NerveNet,
+        PolicyKind::Individual,
+    ] {
+        let spec = PolicySpec {
+            kind,
+            k: 4,
+            head: HeadKind::Linear,
+        };
+        let policy =
+            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let mut rng = Rng::new(31);
+        let theta: Vec<f64> = policy
+            .layout
+            .init::<f64>(&mut rng)
+            .iter()
+            .map(|x| x + 0.05 * rng.normal())
+            .collect();
+        let rows = 6;
+        let obs: Vec<f64> = (0..rows * policy.obs_dim).map(|_| rng.normal()).collect();
+        let actions: Vec<f64> = (0..rows * policy.n_act).map(|_| rng.normal()).collect();
+        // Old log-probs put half the rows well inside the clip range and half well outside,
+        // away from the kinks where the loss is not differentiable.
+        let f = policy.forward(&theta, &obs, rows);
+        let ls = policy.log_std(&theta).to_vec();
+        let old_logp: Vec<f64> = (0..rows)
+            .map(|b| {
+                let lp = log_prob(&actions[b * 7..(b + 1) * 7], &f.mu[b * 7..(b + 1) * 7], &ls);
+                lp + if b % 2 == 0 { 0.05 } else { -0.6 }
+            })
+            .collect();
+        let mb = Minibatch {
+            obs,
+            actions,
+            old_logp,
+            adv: (0..rows)
+                .map(|b| if b % 3 == 0 { -1.0 } else { 0.7 } * (1.0 + b as f64 * 0.1))
+                .collect(),
+            returns: (0..rows).map(|_| rng.normal()).collect(),
+            rows,
+        };
+        let (losses, grad) = minibatch_loss(&policy, &theta, &mb, &cfg);
+        assert!(
+            losses.clip_frac > 0.0 && losses.clip_frac < 1.0,
+            "both branches are exercised"
+        );
+        let mut check = |q: &[f64]| minibatch_loss(&policy, q, &mb, &cfg).0.total;
+        let mut t = theta.clone();
+        let h = 1e-5;
+        let mut sampler = Rng::new(kind as u64 + 40);
+        for _ in 0..60 {
+            let i = sampler.below(t.len());
+            let orig = t[i];
+            t[i] = orig + h;
+            let up = check(&t);
+            t[i] = orig - h;
+            let down = check(&t);
+            t[i] = orig;
+            let fd = (up - down) / (2.0 * h);
+            let err = (fd - grad[i]).abs() / (fd.abs() + grad[i].abs()).max(1e-3);
+            assert!(
+                err < 1e-5,
+                "{kind}: θ[{i}]: finite difference {fd} vs backward {}",
+                grad[i]
+            );
+        }
+    }
+}

@@ -1,0 +1,98 @@
+//! The run folder: its `config.toml`, default name, and the exclusive files inside.
+
+use crate::config::PpoConfig;
+use anyhow::Context;
+use ganglion_common::env::EnvKind;
+use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// What a run was asked to do; written as the `[run]` table of `config.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    pub env: String,
+    pub policy: String,
+    pub feature_dim: usize,
+    pub head: String,
+    pub steps: u64,
+    pub seed: u64,
+    pub envs: usize,
+}
+
+/// The whole `config.toml` of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunFile {
+    pub run: RunSection,
+    pub ppo: PpoConfig,
+}
+
+impl RunFile {
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a run config serialises")
+    }
+
+    pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
+        let f: RunFile =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("{label}: {}", e.message()))?;
+        f.ppo
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
+        Ok(f)
+    }
+
+    pub fn env_kind(&self) -> anyhow::Result<EnvKind> {
+        self.run.env.parse().map_err(anyhow::Error::msg)
+    }
+
+    pub fn spec(&self) -> anyhow::Result<PolicySpec> {
+        Ok(PolicySpec {
+            kind: self
+                .run
+                .policy
+                .parse::<PolicyKind>()
+                .map_err(anyhow::Error::msg)?,
+            k: self.run.feature_dim,
+            head: self
+                .run
+                .head
+                .parse::<HeadKind>()
+                .map_err(anyhow::Error::msg)?,
+        })
+    }
+}
+
+/// `recordings/<env>-<policy>-k<K>-<UTC time>/`.
+pub fn default_dir(env: EnvKind, spec: &PolicySpec) -> PathBuf {
+    PathBuf::from("recordings").join(format!("{env}-{}-k{}-{}", spec.kind, spec.k, utc_stamp()))
+}
+
+/// Creates the run folder and its `checkpoints/`.
+pub fn create(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir.join("checkpoints"))
+        .with_context(|| format!("cannot create run folder {}", dir.display()))
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC, from the system clock (civil-from-days, no time-zone data).
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
