@@ -26,16 +26,11 @@ pub enum CheckpointError {
     Meta { path: PathBuf, key: String },
     #[error("{path}: tensor '{name}' missing")]
     MissingTensor { path: PathBuf, name: String },
-    #[error(
-        "{path}: tensor '{name}' has shape {got:?} ({got_dtype}), expected {expected:?} ({expected_dtype})"
-    )]
+    #[error("{path}: tensor '{name}' {detail}")]
     Shape {
         path: PathBuf,
         name: String,
-        expected: Vec<usize>,
-        got: Vec<usize>,
-        expected_dtype: String,
-        got_dtype: String,
+        detail: String,
     },
     #[error("{path}: tensor '{name}' is not part of this policy")]
     ExtraTensor { path: PathBuf, name: String },
@@ -299,13 +294,11 @@ pub fn load(
                 None => s.len() == 1,
             };
             if *d != dtype || !shape_ok {
+                let want = shape.unwrap_or_else(|| s.clone());
                 return Err(CheckpointError::Shape {
                     path: p(),
                     name: name.into(),
-                    expected: shape.unwrap_or_else(|| s.clone()),
-                    got: s.clone(),
-                    expected_dtype: format!("{dtype:?}"),
-                    got_dtype: format!("{d:?}"),
+                    detail: format!("has shape {s:?} ({d:?}), expected {want:?} ({dtype:?})"),
                 });
             }
             Ok(b.clone())

@@ -76,7 +76,7 @@ fn graph_and_layout_sizes() {
     for (i, (p, c)) in g.edges().iter().enumerate() {
         assert_eq!((p.0 as usize, c.0 as usize), (i, i + 1), "pr2 is a chain");
     }
-    assert_eq!(pr2.layout().dim, 6 + 7 * 5);
+    assert_eq!(pr2.layout().dim, 6 + 7 * 8);
 
     let cen = EnvKind::Centipede.make();
     let g = cen.graph();

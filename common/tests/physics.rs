@@ -324,3 +324,26 @@ fn pr2_joint_angles_follow_mujocos_right_hand_rule() {
         assert!((a - b).abs() < 1e-4, "end {end:?}, expected {expected:?}");
     }
 }
+
+#[test]
+fn pr2_joint_nodes_observe_their_end_point_jacobian_column() {
+    let mut env = Pr2Reach::new(Pr2Config::default());
+    let q = [0.3, 0.2, -0.4, -0.9, 0.5, -0.3, 0.2];
+    env.reset_to(&q, [0.5, -0.5, 0.0]);
+    let base = env.end_at(&q);
+    for h in 0..7 {
+        let mut qp = q;
+        qp[h] += 1e-3;
+        let moved = env.end_at(&qp);
+        let node = env.node_of_hinge(h).expect("actuated");
+        let col = &env.node_obs(node)[5..8];
+        for i in 0..3 {
+            let fd = (moved[i] - base[i]) / 1e-3;
+            assert!(
+                (fd - col[i]).abs() < 2e-3,
+                "joint {h}: ∂end/∂q {fd} vs observed {}",
+                col[i]
+            );
+        }
+    }
+}

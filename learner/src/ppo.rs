@@ -211,7 +211,7 @@ pub fn update(
     // 4. GAE, per env.
     let mut b_adv = vec![0.0f64; batch];
     let mut b_returns = vec![0.0f64; batch];
-    for e in 0..n_envs {
+    for (e, &bootstrap) in next_v.iter().enumerate() {
         let span = e * n_steps..(e + 1) * n_steps;
         let rewards: Vec<f64> = r.rewards[span.clone()]
             .iter()
@@ -229,7 +229,7 @@ pub fn update(
                 } else if i + 1 < span.end {
                     b_values[i + 1]
                 } else {
-                    next_v[e]
+                    bootstrap
                 }
             })
             .collect();

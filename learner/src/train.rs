@@ -133,7 +133,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             lr,
             times,
         )?;
-        if it % cfg.checkpoint_every as u64 == 0 || it == iterations {
+        if it.is_multiple_of(cfg.checkpoint_every as u64) || it == iterations {
             last_ckpt = dir
                 .join("checkpoints")
                 .join(format!("ckpt-{it:06}.safetensors"));
@@ -262,7 +262,7 @@ impl Progress {
             }
             None => {
                 let every = (self.total / 20).max(1);
-                if it % every == 0 || it == self.total {
+                if it.is_multiple_of(every) || it == self.total {
                     eprintln!("iteration {it}/{} {msg}", self.total);
                 }
             }

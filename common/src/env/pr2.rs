@@ -27,7 +27,12 @@ impl Default for Pr2Config {
     }
 }
 
-/// The reach task. Root node: end point and target; joint node: angle, velocity, target − end.
+/// The reach task. Root node: end point and target; joint node: angle, velocity, target − end,
+/// and how the end point moves per radian of this joint (axis × (end − anchor)).
+///
+/// The last field is ours, beyond the list: the graph policies share one encoder over
+/// all joints, so without it a joint node cannot tell which way it moves the end point, and
+/// `individual` at small k did not learn (0.59 m final distance after 300k steps).
 pub struct Pr2Reach {
     cfg: Pr2Config,
     core: Core,
@@ -57,7 +62,12 @@ impl Pr2Reach {
         let layout = ObsLayout::new(&robot.graph, |id| {
             match robot.graph.nodes()[id.index()].ty {
                 NodeType::Root => vec![("end_pos", 3), ("target_pos", 3)],
-                NodeType::Joint => vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)],
+                NodeType::Joint => vec![
+                    ("angle", 1),
+                    ("velocity", 1),
+                    ("end_to_target", 3),
+                    ("end_per_rad", 3),
+                ],
             }
         });
         let settings = SimSettings {
@@ -138,6 +148,8 @@ impl Pr2Reach {
                 &[self.core.sim.q(h), self.core.sim.qdot(h)],
             );
             put(&mut self.obs, &mut at, &to_target);
+            let col = self.core.sim.hinge_point_jacobian(h, end);
+            put(&mut self.obs, &mut at, &col);
         }
     }
 }

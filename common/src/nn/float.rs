@@ -42,6 +42,7 @@ pub trait Float:
 /// tanh for f32 as a rational function (Eigen's `generic_fast_tanh_float`), accurate to a few
 /// ulp. libm's `tanhf` goes through `expm1f` and took three quarters of a training run.
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // Eigen's coefficients, kept as published
 fn fast_tanh_f32(x_in: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
     // Branch-free, so loops over slices vectorise.

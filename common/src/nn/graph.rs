@@ -39,10 +39,13 @@ pub struct Propagation {
     pub k: usize,
 }
 
+/// One round's message and GRU caches, per node type.
+type StepCache<T> = (Vec<MlpCache<T>>, Vec<GruCache<T>>);
+
 /// What the backward pass needs: per step, the message and GRU caches of each type.
 #[derive(Clone, Debug)]
 pub struct PropCache<T> {
-    steps: Vec<(Vec<MlpCache<T>>, Vec<GruCache<T>>)>,
+    steps: Vec<StepCache<T>>,
     rows: usize,
 }
 

@@ -12,7 +12,7 @@ pub struct Gru {
     wh: usize,
     /// Candidate state weights Whu, k × k.
     whu: usize,
-    /// Biases [bz | br | bu], 3k.
+    /// Biases [bz | br | bu], 3k (two tensors, contiguous).
     b: usize,
     pub k: usize,
 }
@@ -35,7 +35,10 @@ impl Gru {
         let wx = layout.add(format!("{name}.w_x"), &[k, 3 * k], Init::Orthogonal(1.0));
         let wh = layout.add(format!("{name}.w_h"), &[k, 2 * k], Init::Orthogonal(1.0));
         let whu = layout.add(format!("{name}.w_hu"), &[k, k], Init::Orthogonal(1.0));
-        let b = layout.add(format!("{name}.bias"), &[3 * k], Init::Const(0.0));
+        // The update-gate bias starts at +1 (z ≈ 0.73), so a node keeps most of its own
+        // features through the T rounds instead of averaging them away; the rest start at 0.
+        let b = layout.add(format!("{name}.bias_z"), &[k], Init::Const(1.0));
+        layout.add(format!("{name}.bias_r_u"), &[2 * k], Init::Const(0.0));
         Gru { wx, wh, whu, b, k }
     }
 

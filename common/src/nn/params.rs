@@ -111,9 +111,10 @@ fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut Rng) -> Vec<f64> {
         .collect();
     for i in 0..m {
         for j in 0..i {
-            let d: f64 = (0..n).map(|t| q[i][t] * q[j][t]).sum();
-            for t in 0..n {
-                q[i][t] -= d * q[j][t];
+            let d: f64 = q[i].iter().zip(&q[j]).map(|(a, b)| a * b).sum();
+            let (head, tail) = q.split_at_mut(i);
+            for (a, b) in tail[0].iter_mut().zip(&head[j]) {
+                *a -= d * b;
             }
         }
         let norm = q[i].iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);

@@ -109,7 +109,7 @@ pub struct ParamCounts {
 #[derive(Clone, Debug)]
 enum Body {
     Mlp(Mlp),
-    Graph(GraphNet),
+    Graph(Box<GraphNet>),
 }
 
 /// A policy and its value function over one flat parameter buffer.
@@ -162,22 +162,21 @@ impl Policy {
                 0.01,
                 false,
             )),
-            PolicyKind::NerveNet => Body::Graph(GraphNet::new(
-                &mut layout,
-                graph,
-                obs,
-                spec.k,
-                GraphVariant::NerveNet,
-            )),
-            PolicyKind::Individual => Body::Graph(GraphNet::new(
-                &mut layout,
-                graph,
-                obs,
-                spec.k,
-                GraphVariant::Individual {
-                    mlp_head: spec.head == HeadKind::Mlp,
-                },
-            )),
+            PolicyKind::NerveNet | PolicyKind::Individual => {
+                let variant = match spec.kind {
+                    PolicyKind::NerveNet => GraphVariant::NerveNet,
+                    _ => GraphVariant::Individual {
+                        mlp_head: spec.head == HeadKind::Mlp,
+                    },
+                };
+                Body::Graph(Box::new(GraphNet::new(
+                    &mut layout,
+                    graph,
+                    obs,
+                    spec.k,
+                    variant,
+                )))
+            }
         };
         let log_std = layout.add("log_std", &[n_act], Init::Const(0.0));
         let value = Mlp::new(&mut layout, "value", &[obs_dim, 64, 64, 1], 1.0, false);

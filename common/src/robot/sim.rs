@@ -52,6 +52,8 @@ pub struct Sim {
     hinge_dof: Vec<usize>,
     /// Hinge axis in its child link's frame.
     hinge_axis: Vec<Vector>,
+    /// Hinge anchor in its child link's frame.
+    hinge_anchor: Vec<Vector>,
     /// The dynamic parent body that takes the reaction torque (none for the fixed world).
     hinge_parent: Vec<Option<RigidBodyHandle>>,
     /// Multibody link id of each hinge's child link.
@@ -184,6 +186,7 @@ impl Sim {
 
         let mut hinge_link = vec![0; robot.hinges.len()];
         let mut hinge_axis = vec![Vector::X; robot.hinges.len()];
+        let mut hinge_anchor = vec![Vector::ZERO; robot.hinges.len()];
         let mut hinge_parent = vec![None; robot.hinges.len()];
         for (li, link) in art.links.iter().enumerate().skip(1) {
             let (Some(parent), Some(j)) = (link.parent, link.hinge) else {
@@ -209,6 +212,7 @@ impl Sim {
                 .expect("hinge listed");
             hinge_link[h] = li;
             hinge_axis[h] = axis;
+            hinge_anchor[h] = v3(link.anchor_child);
             if parent != 0 || art.free_base {
                 hinge_parent[h] = Some(link_bodies[parent]);
             }
@@ -224,6 +228,7 @@ impl Sim {
             hinge_link,
             hinge_dof: vec![0; robot.hinges.len()],
             hinge_axis,
+            hinge_anchor,
             hinge_parent,
             hinge_link_id: vec![0; robot.hinges.len()],
             hinge_range: robot
@@ -396,6 +401,16 @@ impl Sim {
         let mb = self.multibody();
         mb.link(self.hinge_link_id[h])
             .map_or(f32::NAN, |l| l.joint().coords()[3])
+    }
+
+    /// Velocity of the world point `p` per unit velocity of hinge `h` (the Jacobian column
+    /// axis × (p − anchor)), in m/s per rad/s.
+    pub fn hinge_point_jacobian(&self, h: usize, p: [f32; 3]) -> [f32; 3] {
+        let pose = self.world.bodies[self.link_bodies[self.hinge_link[h]]].position();
+        let axis = pose.rotation * self.hinge_axis[h];
+        let anchor = *pose * self.hinge_anchor[h];
+        let j = axis.cross(Vector::new(p[0], p[1], p[2]) - anchor);
+        [j.x, j.y, j.z]
     }
 
     /// Hinge velocity, rad/s.

@@ -87,7 +87,7 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
             losses.clip_frac > 0.0 && losses.clip_frac < 1.0,
             "both branches are exercised"
         );
-        let mut check = |q: &[f64]| minibatch_loss(&policy, q, &mb, &cfg).0.total;
+        let check = |q: &[f64]| minibatch_loss(&policy, q, &mb, &cfg).0.total;
         let mut t = theta.clone();
         let h = 1e-5;
         let mut sampler = Rng::new(kind as u64 + 40);
