@@ -103,7 +103,10 @@ fn short_train_then_eval() {
         .to_string();
     let a = std::fs::read(&ck).expect("ckpt");
     let b = std::fs::read(&ck2).expect("ckpt2");
-    assert!(a == b, "same seed gave different checkpoints");
+    let (ha, da) = split_safetensors(&a);
+    let (hb, db) = split_safetensors(&b);
+    assert_eq!(ha, hb, "same seed gave different checkpoint headers");
+    assert!(da == db, "same seed gave different tensor data");
 
     // A flipped bit in the tensor data is refused in one line.
     let mut bytes = a.clone();
@@ -116,6 +119,13 @@ fn short_train_then_eval() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("checksum mismatch"), "{err}");
+}
+
+/// A safetensors file as (parsed JSON header, tensor bytes); the header's key order is free.
+fn split_safetensors(bytes: &[u8]) -> (serde_json::Value, &[u8]) {
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let header = serde_json::from_slice(&bytes[8..8 + n]).expect("JSON header");
+    (header, &bytes[8 + n..])
 }
 
 #[test]
