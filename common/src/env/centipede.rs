@@ -1,6 +1,6 @@
 //! Centipede: NerveNet's CentipedeSix walker, rewarded for forward speed of its front torso.
 
-use super::core::{Core, put};
+use super::core::{Core, env_common, put};
 use super::{Env, EnvError, EnvKind, ObsLayout, StepOutcome};
 use crate::rng::{Rng, derive_seed};
 use crate::robot::{JointGraph, NodeType, Pose3, Robot, SimInit, SimSettings};
@@ -204,29 +204,10 @@ fn rotate_inv(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
 }
 
 impl Env for Centipede {
+    env_common!();
+
     fn kind(&self) -> EnvKind {
         EnvKind::Centipede
-    }
-    fn graph(&self) -> &JointGraph {
-        &self.core.robot.graph
-    }
-    fn layout(&self) -> &ObsLayout {
-        &self.layout
-    }
-    fn action_low(&self) -> &[f32] {
-        &self.core.low
-    }
-    fn action_high(&self) -> &[f32] {
-        &self.core.high
-    }
-    fn max_steps(&self) -> usize {
-        self.cfg.max_steps
-    }
-    fn dt(&self) -> f32 {
-        self.core.settings.dt * FRAME_SKIP as f32
-    }
-    fn frame_skip(&self) -> usize {
-        FRAME_SKIP
     }
 
     fn reset(&mut self, seed: u64) {
@@ -276,18 +257,6 @@ impl Env for Centipede {
         })
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-    fn t(&self) -> usize {
-        self.core.t
-    }
-    fn link_names(&self) -> Vec<String> {
-        self.core.link_names()
-    }
-    fn link_poses(&self, out: &mut Vec<Pose3>) {
-        self.core.link_poses(out)
-    }
     fn task_metric(&self) -> f32 {
         self.front_x()
     }

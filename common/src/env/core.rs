@@ -120,3 +120,44 @@ pub(crate) fn put(out: &mut [f32], at: &mut usize, vals: &[f32]) {
     out[*at..*at + vals.len()].copy_from_slice(vals);
     *at += vals.len();
 }
+
+/// The `Env` methods both tasks answer from their `core`, `cfg`, `layout` and `obs` fields and
+/// their `FRAME_SKIP`.
+macro_rules! env_common {
+    () => {
+        fn graph(&self) -> &JointGraph {
+            &self.core.robot.graph
+        }
+        fn layout(&self) -> &ObsLayout {
+            &self.layout
+        }
+        fn action_low(&self) -> &[f32] {
+            &self.core.low
+        }
+        fn action_high(&self) -> &[f32] {
+            &self.core.high
+        }
+        fn max_steps(&self) -> usize {
+            self.cfg.max_steps
+        }
+        fn dt(&self) -> f32 {
+            self.core.settings.dt * FRAME_SKIP as f32
+        }
+        fn frame_skip(&self) -> usize {
+            FRAME_SKIP
+        }
+        fn obs(&self) -> &[f32] {
+            &self.obs
+        }
+        fn t(&self) -> usize {
+            self.core.t
+        }
+        fn link_names(&self) -> Vec<String> {
+            self.core.link_names()
+        }
+        fn link_poses(&self, out: &mut Vec<Pose3>) {
+            self.core.link_poses(out)
+        }
+    };
+}
+pub(crate) use env_common;

@@ -1,6 +1,6 @@
 //! PR2 reach: the 7-DoF Pusher arm moves its fingertip centre to a reachable target.
 
-use super::core::{Core, put};
+use super::core::{Core, env_common, put};
 use super::{Env, EnvError, EnvKind, ObsLayout, StepOutcome};
 use crate::rng::{Rng, derive_seed};
 use crate::robot::{JointGraph, NodeId, NodeType, Pose3, Robot, Sim, SimInit, SimSettings};
@@ -159,29 +159,10 @@ fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
 }
 
 impl Env for Pr2Reach {
+    env_common!();
+
     fn kind(&self) -> EnvKind {
         EnvKind::Pr2
-    }
-    fn graph(&self) -> &JointGraph {
-        &self.core.robot.graph
-    }
-    fn layout(&self) -> &ObsLayout {
-        &self.layout
-    }
-    fn action_low(&self) -> &[f32] {
-        &self.core.low
-    }
-    fn action_high(&self) -> &[f32] {
-        &self.core.high
-    }
-    fn max_steps(&self) -> usize {
-        self.cfg.max_steps
-    }
-    fn dt(&self) -> f32 {
-        self.core.settings.dt * FRAME_SKIP as f32
-    }
-    fn frame_skip(&self) -> usize {
-        FRAME_SKIP
     }
 
     fn reset(&mut self, seed: u64) {
@@ -222,18 +203,6 @@ impl Env for Pr2Reach {
         })
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-    fn t(&self) -> usize {
-        self.core.t
-    }
-    fn link_names(&self) -> Vec<String> {
-        self.core.link_names()
-    }
-    fn link_poses(&self, out: &mut Vec<Pose3>) {
-        self.core.link_poses(out)
-    }
     fn task_metric(&self) -> f32 {
         self.distance()
     }
