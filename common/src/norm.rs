@@ -56,6 +56,42 @@ impl RunningStats {
         self.count = tot;
     }
 
+    /// Folds `rows` samples in, with each group of coordinates sharing one mean and variance
+    /// (pooled over the rows and the group's members). Coordinates outside every group are not
+    /// updated. Every member of a group gets the same update, so members stay equal.
+    pub fn update_grouped(&mut self, xs: &[f32], rows: usize, groups: &[Vec<usize>]) {
+        if rows == 0 {
+            return;
+        }
+        let d = self.dim();
+        let n = rows as f64;
+        let tot = self.count + n;
+        for g in groups {
+            let m = (rows * g.len()) as f64;
+            let mut bmean = 0.0;
+            for row in xs.chunks_exact(d) {
+                for &j in g {
+                    bmean += row[j] as f64;
+                }
+            }
+            bmean /= m;
+            let mut bvar = 0.0;
+            for row in xs.chunks_exact(d) {
+                for &j in g {
+                    bvar += (row[j] as f64 - bmean).powi(2);
+                }
+            }
+            bvar /= m;
+            for &j in g {
+                let delta = bmean - self.mean[j];
+                let m2 = self.var[j] * self.count + bvar * n + delta * delta * self.count * n / tot;
+                self.mean[j] += delta * n / tot;
+                self.var[j] = m2 / tot;
+            }
+        }
+        self.count = tot;
+    }
+
     /// A frozen f32 normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`.
     pub fn normaliser(&self, clip: f32) -> Normaliser {
         Normaliser {
@@ -102,6 +138,16 @@ impl Normaliser {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grouped_statistics_pool_their_members() {
+        // Two coordinates in one group: their pooled mean of {1, 3} is 2 for both.
+        let mut s = RunningStats::new(3);
+        s.count = 0.0;
+        s.update_grouped(&[1.0, 3.0, 5.0, 1.0, 3.0, 7.0], 2, &[vec![0, 1], vec![2]]);
+        assert_eq!(s.mean, vec![2.0, 2.0, 6.0]);
+        assert_eq!(s.var, vec![1.0, 1.0, 1.0]);
+    }
 
     #[test]
     fn merged_batches_equal_one_pass_statistics() {

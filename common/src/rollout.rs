@@ -162,3 +162,66 @@ impl EnvGroup {
         r
     }
 }
+
+impl Rollout {
+    /// Concatenates rollouts of consecutive env ranges into one, in env order.
+    pub fn concat(parts: Vec<Rollout>) -> Rollout {
+        let mut it = parts.into_iter();
+        let mut out = it.next().expect("at least one rollout");
+        for r in it {
+            assert_eq!(
+                (r.n_steps, r.obs_dim, r.n_act),
+                (out.n_steps, out.obs_dim, out.n_act),
+                "rollouts of one run"
+            );
+            out.n_envs += r.n_envs;
+            out.obs.extend(r.obs);
+            out.actions.extend(r.actions);
+            out.logp.extend(r.logp);
+            out.rewards.extend(r.rewards);
+            out.terminated.extend(r.terminated);
+            out.truncated.extend(r.truncated);
+            out.final_obs.extend(r.final_obs);
+            out.next_obs.extend(r.next_obs);
+            out.episodes.extend(r.episodes);
+        }
+        out
+    }
+}
+
+/// Envs `0..n_envs` of a run split into `parts` consecutive groups (for threads).
+pub fn split_groups(kind: EnvKind, run_seed: u64, n_envs: usize, parts: usize) -> Vec<EnvGroup> {
+    let parts = parts.clamp(1, n_envs.max(1));
+    (0..parts)
+        .map(|p| {
+            let (lo, hi) = (p * n_envs / parts, (p + 1) * n_envs / parts);
+            EnvGroup::new(kind, run_seed, lo, hi - lo)
+        })
+        .collect()
+}
+
+/// Collects every group on its own thread and concatenates the rollouts in env order. Since
+/// inference is batch-invariant and every env has its own streams, the result is the same
+/// bits as one group holding all the envs.
+pub fn collect_all(
+    groups: &mut [EnvGroup],
+    policy: &Policy,
+    params: &[f32],
+    norm: &Normaliser,
+    n_steps: usize,
+) -> Rollout {
+    if groups.len() == 1 {
+        return groups[0].collect(policy, params, norm, n_steps);
+    }
+    let parts = std::thread::scope(|s| {
+        let handles: Vec<_> = groups
+            .iter_mut()
+            .map(|g| s.spawn(move || g.collect(policy, params, norm, n_steps)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("collector thread"))
+            .collect()
+    });
+    Rollout::concat(parts)
+}

@@ -31,6 +31,8 @@ pub struct PpoConfig {
     pub max_grad_norm: f64,
     /// Normalise advantages per minibatch (default true).
     pub norm_adv: bool,
+    /// Normalise observations by their running statistics (default true).
+    pub norm_obs: bool,
     /// Clip normalised observations to ±this (default 10).
     pub obs_clip: f64,
     /// Adam's ε (default 1e-5).
@@ -39,6 +41,9 @@ pub struct PpoConfig {
     pub scale_rewards: bool,
     /// Write a checkpoint every this many iterations (default 50; the last is always written).
     pub checkpoint_every: usize,
+    /// Threads for in-process collection and for each minibatch gradient (default 2). The
+    /// same value gives the same bits; another value changes the gradient's summation order.
+    pub threads: usize,
 }
 
 impl Default for PpoConfig {
@@ -56,10 +61,12 @@ impl Default for PpoConfig {
             ent_coef: 0.0,
             max_grad_norm: 0.5,
             norm_adv: true,
+            norm_obs: true,
             obs_clip: 10.0,
             adam_eps: 1e-5,
             scale_rewards: true,
             checkpoint_every: 50,
+            threads: 2,
         }
     }
 }
@@ -115,6 +122,7 @@ impl PpoConfig {
         count("epochs", self.epochs)?;
         count("minibatches", self.minibatches)?;
         count("checkpoint_every", self.checkpoint_every)?;
+        count("threads", self.threads)?;
         if self.minibatches > self.steps_per_iter {
             return Err(format!(
                 "field 'minibatches' = {} exceeds steps_per_iter = {}",
@@ -131,6 +139,22 @@ impl PpoConfig {
         pos("obs_clip", self.obs_clip)?;
         pos("adam_eps", self.adam_eps)?;
         Ok(())
+    }
+
+    /// The frozen normaliser for one weights version (the identity with `norm_obs = false`).
+    pub fn normaliser(
+        &self,
+        stats: &ganglion_common::norm::RunningStats,
+    ) -> ganglion_common::norm::Normaliser {
+        if self.norm_obs {
+            stats.normaliser(self.obs_clip as f32)
+        } else {
+            ganglion_common::norm::Normaliser {
+                mean: vec![0.0; stats.dim()],
+                inv_std: vec![1.0; stats.dim()],
+                clip: f32::INFINITY,
+            }
+        }
     }
 
     /// Steps per env per iteration, rounded up so an iteration is never short.

@@ -41,7 +41,7 @@ pub fn run(path: &Path, episodes: usize, seed: u64, as_json: bool) -> anyhow::Re
     .map_err(anyhow::Error::msg)?;
     let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
         .with_context(|| "cannot evaluate")?;
-    let norm = ck.obs_stats.normaliser(run.ppo.obs_clip as f32);
+    let norm = run.ppo.normaliser(&ck.obs_stats);
     let mut results = Vec::with_capacity(episodes);
     let mut next = 0usize;
     while next < episodes {

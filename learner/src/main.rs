@@ -97,7 +97,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Measure simulation speed (`bench sim`).
+    /// Measure speed: `bench sim`, `bench policy`, `bench train`.
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
@@ -132,6 +132,22 @@ enum BenchWhat {
         /// Repeats; the median is reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Per policy (k = 64 and 4, pr2): inference µs for 8 envs, seconds and GFLOP/s of one PPO
+    /// update of 2048 samples, against faer's GFLOP/s on one large matmul.
+    Policy {
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// End-to-end in-process training steps/s (pr2, individual k=4, 8 envs).
+    Train {
+        /// PPO iterations of 2048 steps to time.
+        #[arg(long, default_value_t = 10)]
+        iterations: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -220,6 +236,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     json,
                 },
         } => bench::sim(steps, repeats, json),
+        Command::Bench {
+            what: BenchWhat::Policy { json },
+        } => bench::policy(json),
+        Command::Bench {
+            what: BenchWhat::Train { iterations, json },
+        } => bench::train(iterations, json),
         Command::Rollout {
             env,
             seed,

@@ -9,7 +9,8 @@
 //!    where V_next is V(s_{t+1}), or V(final obs) when the episode was truncated at t;
 //! 5. for each epoch, for each shuffled minibatch: clipped surrogate + value loss, backward,
 //!    a finite check, global-norm clipping, Adam;
-//! 6. only then fold the batch's raw observations and returns into the running statistics.
+//! 6. only then fold the batch's raw observations (statistics shared by the nodes of a type)
+//!    and returns into the running statistics.
 
 use crate::config::PpoConfig;
 use ganglion_common::nn::{Adam, Float, clip_grad_norm};
@@ -24,8 +25,10 @@ pub struct LearnerState {
     /// θ: policy and value parameters.
     pub params: Vec<f32>,
     pub adam: Adam,
-    /// Running statistics of raw observations.
+    /// Running statistics of raw observations, shared within each of `obs_groups`.
     pub obs_stats: RunningStats,
+    /// Coordinates that share statistics (`ObsLayout::stat_groups`); derived, not saved.
+    pub obs_groups: Vec<Vec<usize>>,
     /// Running statistics of the discounted return (reward scaling).
     pub ret_stats: RunningStats,
     /// Discounted return in progress, per global env.
@@ -100,6 +103,10 @@ pub fn gae(
 
 /// The PPO loss of a minibatch and its gradient with respect to θ:
 /// L = mean(max(−A·ρ, −A·clip(ρ, 1 ± ε))) + c_v·½·mean((V − R)²) − c_e·H, ρ = exp(log π − log π_old).
+///
+/// The rows are split into `cfg.threads` fixed contiguous parts whose gradients are computed on
+/// their own threads and summed in part order, so the result depends on `threads` but never on
+/// timing.
 pub fn minibatch_loss<T: Float>(
     policy: &Policy,
     theta: &[T],
@@ -107,20 +114,80 @@ pub fn minibatch_loss<T: Float>(
     cfg: &PpoConfig,
 ) -> (Losses, Vec<T>) {
     let n = mb.rows;
-    let a = policy.n_act;
-    let f = policy.forward(theta, &mb.obs, n);
+    let parts = cfg.threads.clamp(1, n.max(1));
+    let bounds: Vec<std::ops::Range<usize>> = (0..parts)
+        .map(|p| p * n / parts..(p + 1) * n / parts)
+        .collect();
+    let results: Vec<(Losses, Vec<T>)> = if parts == 1 {
+        vec![partial_loss(policy, theta, mb, 0..n, cfg)]
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = bounds
+                .iter()
+                .cloned()
+                .map(|r| s.spawn(move || partial_loss(policy, theta, mb, r, cfg)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("gradient thread"))
+                .collect()
+        })
+    };
+    let mut results = results.into_iter();
+    let (mut losses, mut grad) = results.next().expect("one part");
+    for (l, g) in results {
+        for (a, b) in grad.iter_mut().zip(&g) {
+            *a += *b;
+        }
+        losses.pg_loss += l.pg_loss;
+        losses.v_loss += l.v_loss;
+        losses.approx_kl += l.approx_kl;
+        losses.clip_frac += l.clip_frac;
+    }
+    let log_std = policy.log_std(theta);
+    let ent_c = T::from_f64(cfg.ent_coef);
+    let off = policy.log_std_offset();
+    for i in 0..policy.n_act {
+        // −c_e·H, with ∂H/∂log σ_i = 1.
+        grad[off + i] -= ent_c;
+    }
+    let nf = n as f64;
+    losses.pg_loss /= nf;
+    losses.v_loss /= nf;
+    losses.approx_kl /= nf;
+    losses.clip_frac /= nf;
+    losses.entropy = entropy(log_std).to_f64();
+    losses.total = losses.pg_loss + cfg.vf_coef * losses.v_loss - cfg.ent_coef * losses.entropy;
+    (losses, grad)
+}
+
+/// Sums of the loss terms over `rows` of the minibatch, and their gradient, scaled by 1/n of
+/// the whole minibatch.
+fn partial_loss<T: Float>(
+    policy: &Policy,
+    theta: &[T],
+    mb: &Minibatch<T>,
+    rows: std::ops::Range<usize>,
+    cfg: &PpoConfig,
+) -> (Losses, Vec<T>) {
+    let (a, d) = (policy.n_act, policy.obs_dim);
+    let n = rows.len();
+    let f = policy.forward(theta, &mb.obs[rows.start * d..rows.end * d], n);
     let log_std = policy.log_std(theta).to_vec();
-    let inv_n = T::from_f64(1.0 / n as f64);
+    let inv_n = T::from_f64(1.0 / mb.rows as f64);
     let (lo, hi) = (T::from_f64(1.0 - cfg.clip), T::from_f64(1.0 + cfg.clip));
     let mut dmu = vec![T::ZERO; n * a];
     let mut dlog_std = vec![T::ZERO; a];
     let mut losses = Losses::default();
-    for b in 0..n {
-        let (act, mu) = (&mb.actions[b * a..(b + 1) * a], &f.mu[b * a..(b + 1) * a]);
+    for (b, row) in rows.clone().enumerate() {
+        let (act, mu) = (
+            &mb.actions[row * a..(row + 1) * a],
+            &f.mu[b * a..(b + 1) * a],
+        );
         let logp = log_prob(act, mu, &log_std);
-        let log_ratio = logp - mb.old_logp[b];
+        let log_ratio = logp - mb.old_logp[row];
         let ratio = log_ratio.exp();
-        let adv = mb.adv[b];
+        let adv = mb.adv[row];
         let pg1 = -adv * ratio;
         let pg2 = -adv * ratio.max(lo).min(hi);
         let unclipped = pg1 >= pg2;
@@ -143,28 +210,21 @@ pub fn minibatch_loss<T: Float>(
         }
     }
     let vf = T::from_f64(cfg.vf_coef);
-    let dv: Vec<T> = (0..n)
-        .map(|b| {
-            let d = f.value[b] - mb.returns[b];
-            losses.v_loss += 0.5 * (d * d).to_f64();
-            vf * d * inv_n
+    let dv: Vec<T> = rows
+        .clone()
+        .enumerate()
+        .map(|(b, row)| {
+            let diff = f.value[b] - mb.returns[row];
+            losses.v_loss += 0.5 * (diff * diff).to_f64();
+            vf * diff * inv_n
         })
         .collect();
     let mut grad = vec![T::ZERO; theta.len()];
     policy.backward(theta, &mut grad, &f, &dmu, dv);
-    let ent_c = T::from_f64(cfg.ent_coef);
     let off = policy.log_std_offset();
-    for i in 0..a {
-        // ∂H/∂log σ_i = 1.
-        grad[off + i] += dlog_std[i] - ent_c;
+    for (i, g) in dlog_std.iter().enumerate() {
+        grad[off + i] += *g;
     }
-    let nf = n as f64;
-    losses.pg_loss /= nf;
-    losses.v_loss /= nf;
-    losses.approx_kl /= nf;
-    losses.clip_frac /= nf;
-    losses.entropy = entropy(&log_std).to_f64();
-    losses.total = losses.pg_loss + cfg.vf_coef * losses.v_loss - cfg.ent_coef * losses.entropy;
     (losses, grad)
 }
 
@@ -300,7 +360,9 @@ pub fn update(
     stats.explained_var = explained_variance(&b_values, &b_returns);
 
     // 6. Fold the batch into the running statistics, in global env order.
-    state.obs_stats.update(&r.obs, batch);
+    state
+        .obs_stats
+        .update_grouped(&r.obs, batch, &state.obs_groups);
     if cfg.scale_rewards {
         let mut rets = Vec::with_capacity(batch);
         for e in 0..n_envs {

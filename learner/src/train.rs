@@ -11,7 +11,7 @@ use ganglion_common::nn::Adam;
 use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::{Policy, PolicySpec};
 use ganglion_common::rng::{Rng, derive_seed};
-use ganglion_common::rollout::{EnvGroup, STREAM_INIT, STREAM_LEARNER};
+use ganglion_common::rollout::{STREAM_INIT, STREAM_LEARNER, collect_all, split_groups};
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -70,13 +70,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         params: policy.init_params(derive_seed(args.seed, &[STREAM_INIT])),
         adam: Adam::new(policy.num_params(), cfg.adam_eps as f32),
         obs_stats: RunningStats::new(policy.obs_dim),
+        obs_groups: env.layout().stat_groups(),
         ret_stats: RunningStats::new(1),
         ret_acc: vec![0.0; args.envs],
         rng: Rng::new(derive_seed(args.seed, &[STREAM_LEARNER])),
         step: 0,
         iteration: 0,
     };
-    let mut group = EnvGroup::new(args.env, args.seed, 0, args.envs);
+    let mut groups = split_groups(args.env, args.seed, args.envs, cfg.threads);
     let iterations = cfg.iterations_for(args.steps, args.envs);
     let steps_per_env = cfg.steps_per_env(args.envs);
     let metrics_path = dir.join("metrics.csv");
@@ -95,9 +96,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         } else {
             cfg.lr
         };
-        let norm = state.obs_stats.normaliser(cfg.obs_clip as f32);
+        let norm = cfg.normaliser(&state.obs_stats);
         let t0 = Instant::now();
-        let rollout = group.collect(&policy, &state.params, &norm, steps_per_env);
+        let rollout = collect_all(&mut groups, &policy, &state.params, &norm, steps_per_env);
         let t1 = Instant::now();
         let stats = ppo::update(&policy, &cfg, &mut state, &rollout, &norm, lr);
         let times = [(t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64()];

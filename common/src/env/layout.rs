@@ -47,6 +47,28 @@ impl ObsLayout {
         ObsLayout { nodes, dim: offset }
     }
 
+    /// Coordinates that share normalisation statistics: for each node type and each position
+    /// within its slices, that position in every node of the type. A shared encoder then sees
+    /// every joint's observation on one scale.
+    pub fn stat_groups(&self) -> Vec<Vec<usize>> {
+        let mut types: Vec<NodeType> = self.nodes.iter().map(|n| n.ty).collect();
+        types.sort();
+        types.dedup();
+        let mut groups = Vec::new();
+        for ty in types {
+            for o in 0..self.type_width(ty) {
+                groups.push(
+                    self.nodes
+                        .iter()
+                        .filter(|n| n.ty == ty && o < n.width)
+                        .map(|n| n.offset + o)
+                        .collect(),
+                );
+            }
+        }
+        groups
+    }
+
     /// The padded width of node type `ty`: the widest slice of that type (0 if none).
     pub fn type_width(&self, ty: NodeType) -> usize {
         self.nodes

@@ -13,6 +13,8 @@ mod linear;
 mod ops;
 mod params;
 
+pub use ops::{gemm, matmul_flops};
+
 pub use adam::{Adam, clip_grad_norm, grad_norm};
 pub use float::Float;
 pub use graph::{GraphShape, PropCache, Propagation};

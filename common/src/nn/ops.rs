@@ -6,6 +6,19 @@
 use super::Float;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Floating-point operations issued through the matmuls below (2·m·k·n each), for `bench`.
+static MATMUL_FLOPS: AtomicU64 = AtomicU64::new(0);
+
+/// The matmul flop counter since the process started.
+pub fn matmul_flops() -> u64 {
+    MATMUL_FLOPS.load(Ordering::Relaxed)
+}
+
+fn count(m: usize, k: usize, n: usize) {
+    MATMUL_FLOPS.fetch_add((2 * m * k * n) as u64, Ordering::Relaxed);
+}
 
 fn accum(add: bool) -> Accum {
     if add { Accum::Add } else { Accum::Replace }
@@ -13,6 +26,7 @@ fn accum(add: bool) -> Accum {
 
 /// `c (m×n) (+)= a (m×k) · b (k×n)`.
 pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
+    count(m, k, n);
     let cm = MatMut::from_row_major_slice_mut(c, m, n);
     let am = MatRef::from_row_major_slice(a, m, k);
     let bm = MatRef::from_row_major_slice(b, k, n);
@@ -21,6 +35,7 @@ pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usiz
 
 /// `c (k×n) (+)= aᵀ · b`, with `a` (m×k) and `b` (m×n): the weight gradient xᵀ·dy.
 pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
+    count(m, k, n);
     let cm = MatMut::from_row_major_slice_mut(c, k, n);
     let am = MatRef::from_row_major_slice(a, m, k);
     let bm = MatRef::from_row_major_slice(b, m, n);
@@ -29,6 +44,7 @@ pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: u
 
 /// `c (m×k) (+)= a · bᵀ`, with `a` (m×n) and `b` (k×n): the input gradient dy·Wᵀ.
 pub fn gemm_nt<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, n: usize, k: usize, add: bool) {
+    count(m, k, n);
     let cm = MatMut::from_row_major_slice_mut(c, m, k);
     let am = MatRef::from_row_major_slice(a, m, n);
     let bm = MatRef::from_row_major_slice(b, k, n);

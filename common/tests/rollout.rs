@@ -1,0 +1,61 @@
+//! Collection gives the same bits however the envs are split into groups.
+
+use ganglion_common::env::EnvKind;
+use ganglion_common::norm::RunningStats;
+use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
+use ganglion_common::rollout::{collect_all, split_groups};
+
+#[test]
+fn any_split_of_the_envs_collects_the_same_bits() {
+    for kind in EnvKind::ALL {
+        let env = kind.make();
+        let spec = PolicySpec {
+            kind: PolicyKind::Individual,
+            k: 4,
+            head: HeadKind::Linear,
+        };
+        let policy =
+            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let params = policy.init_params(2);
+        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0);
+        let collect = |parts: usize| {
+            let mut groups = split_groups(kind, 5, 6, parts);
+            let a = collect_all(&mut groups, &policy, &params, &norm, 40);
+            let b = collect_all(&mut groups, &policy, &params, &norm, 40);
+            (a, b)
+        };
+        let (one_a, one_b) = collect(1);
+        for parts in [2, 3, 6] {
+            let (a, b) = collect(parts);
+            for (x, y) in [(&one_a, &a), (&one_b, &b)] {
+                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&x.obs),
+                    bits(&y.obs),
+                    "{kind}: {parts} groups: observations differ"
+                );
+                assert_eq!(
+                    bits(&x.actions),
+                    bits(&y.actions),
+                    "{kind}: {parts} groups: actions differ"
+                );
+                assert_eq!(bits(&x.logp), bits(&y.logp));
+                assert_eq!(bits(&x.rewards), bits(&y.rewards));
+                assert_eq!(x.terminated, y.terminated);
+                assert_eq!(x.truncated, y.truncated);
+                assert_eq!(bits(&x.next_obs), bits(&y.next_obs));
+            }
+        }
+    }
+}
+
+#[test]
+fn node_type_statistics_groups_cover_each_coordinate_once() {
+    for kind in EnvKind::ALL {
+        let env = kind.make();
+        let groups = env.layout().stat_groups();
+        let mut seen: Vec<usize> = groups.concat();
+        seen.sort();
+        assert_eq!(seen, (0..env.layout().dim).collect::<Vec<_>>(), "{kind}");
+    }
+}
