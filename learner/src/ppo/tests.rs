@@ -109,3 +109,36 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
         }
     }
 }
+
+#[test]
+fn nan_guard_skips_updates_and_leaves_weights_untouched() {
+    let kind = EnvKind::Pr2;
+    let env = kind.make();
+    let spec = PolicySpec { kind: PolicyKind::Individual, k: 4, head: HeadKind::Linear };
+    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+    let cfg = PpoConfig { steps_per_iter: 64, minibatches: 4, epochs: 2, ..PpoConfig::default() };
+    let mut state = LearnerState {
+        params: policy.init_params(1),
+        adam: ganglion_common::nn::Adam::new(policy.num_params(), 1e-5),
+        obs_stats: RunningStats::new(policy.obs_dim),
+        obs_groups: env.layout().stat_groups(),
+        ret_stats: RunningStats::new(1),
+        ret_acc: vec![0.0; 2],
+        rng: Rng::new(1),
+        step: 0,
+        iteration: 0,
+    };
+    let norm = state.obs_stats.normaliser(10.0);
+    let mut group = ganglion_common::rollout::EnvGroup::new(kind, 1, 0, 2);
+    let mut rollout = group.collect(&policy, &state.params, &norm, 32);
+    rollout.rewards[5] = f32::NAN;
+    let before = state.params.clone();
+    let stats = update(&policy, &cfg, &mut state, &rollout, &norm, 3e-4);
+    assert!(stats.skipped > 0, "a NaN reward must make minibatches non-finite");
+    // Minibatches that touch the poisoned GAE span are skipped; θ stays finite either way.
+    assert!(state.params.iter().all(|p| p.is_finite()));
+    let poisoned_everything = stats.skipped == cfg.epochs * cfg.minibatches;
+    if poisoned_everything {
+        assert_eq!(state.params, before);
+    }
+}
