@@ -97,21 +97,8 @@ impl Propagation {
             let mut agg: Vec<Vec<T>> = (0..g.n_types())
                 .map(|t| vec![T::ZERO; g.n_per_type[t] * block])
                 .collect();
-            for v in 0..g.n_nodes() {
-                let nb = &g.neighbours[v];
-                if nb.is_empty() {
-                    continue;
-                }
-                let inv = T::from_f64(1.0 / nb.len() as f64);
-                let (tv, iv) = (g.node_type[v], g.index_in_type[v]);
-                for &u in nb {
-                    let (tu, iu) = (g.node_type[u], g.index_in_type[u]);
-                    let src = &msg[tu].output()[iu * block..(iu + 1) * block];
-                    for (a, m) in agg[tv][iv * block..(iv + 1) * block].iter_mut().zip(src) {
-                        *a += *m * inv;
-                    }
-                }
-            }
+            let src: Vec<&[T]> = msg.iter().map(|c| c.output()).collect();
+            mean_over_neighbours(g, block, &src, &mut agg, false);
             let mut grus = Vec::with_capacity(g.n_types());
             let mut next = Vec::with_capacity(g.n_types());
             for (t, (a, ht)) in agg.into_iter().zip(h).enumerate() {
@@ -146,21 +133,8 @@ impl Propagation {
             let mut dmsg: Vec<Vec<T>> = (0..g.n_types())
                 .map(|t| vec![T::ZERO; g.n_per_type[t] * block])
                 .collect();
-            for v in 0..g.n_nodes() {
-                let nb = &g.neighbours[v];
-                if nb.is_empty() {
-                    continue;
-                }
-                let inv = T::from_f64(1.0 / nb.len() as f64);
-                let (tv, iv) = (g.node_type[v], g.index_in_type[v]);
-                for &u in nb {
-                    let (tu, iu) = (g.node_type[u], g.index_in_type[u]);
-                    let src = &dagg[tv][iv * block..(iv + 1) * block];
-                    for (d, s) in dmsg[tu][iu * block..(iu + 1) * block].iter_mut().zip(src) {
-                        *d += *s * inv;
-                    }
-                }
-            }
+            let src: Vec<&[T]> = dagg.iter().map(Vec::as_slice).collect();
+            mean_over_neighbours(g, block, &src, &mut dmsg, true);
             for t in 0..g.n_types() {
                 let dx = self.msg[t]
                     .backward(p, grad, &msg[t], std::mem::take(&mut dmsg[t]), true)
@@ -172,5 +146,33 @@ impl Propagation {
             dh = dprev;
         }
         dh
+    }
+}
+
+/// Mean aggregation over each receiver's neighbours, on per-type blocks of `block` values.
+/// Forward: dst[v] += src[u] / deg(v) for every neighbour u of v. Transposed (backward):
+/// dst[u] += src[v] / deg(v).
+fn mean_over_neighbours<T: Float>(
+    g: &GraphShape,
+    block: usize,
+    src: &[&[T]],
+    dst: &mut [Vec<T>],
+    transpose: bool,
+) {
+    for v in 0..g.n_nodes() {
+        let nb = &g.neighbours[v];
+        if nb.is_empty() {
+            continue;
+        }
+        let inv = T::from_f64(1.0 / nb.len() as f64);
+        for &u in nb {
+            let (from, to) = if transpose { (v, u) } else { (u, v) };
+            let (tf, i_f) = (g.node_type[from], g.index_in_type[from]);
+            let (tt, i_t) = (g.node_type[to], g.index_in_type[to]);
+            let s = &src[tf][i_f * block..(i_f + 1) * block];
+            for (d, x) in dst[tt][i_t * block..(i_t + 1) * block].iter_mut().zip(s) {
+                *d += *x * inv;
+            }
+        }
     }
 }

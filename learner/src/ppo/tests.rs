@@ -114,9 +114,18 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
 fn nan_guard_skips_updates_and_leaves_weights_untouched() {
     let kind = EnvKind::Pr2;
     let env = kind.make();
-    let spec = PolicySpec { kind: PolicyKind::Individual, k: 4, head: HeadKind::Linear };
+    let spec = PolicySpec {
+        kind: PolicyKind::Individual,
+        k: 4,
+        head: HeadKind::Linear,
+    };
     let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
-    let cfg = PpoConfig { steps_per_iter: 64, minibatches: 4, epochs: 2, ..PpoConfig::default() };
+    let cfg = PpoConfig {
+        steps_per_iter: 64,
+        minibatches: 4,
+        epochs: 2,
+        ..PpoConfig::default()
+    };
     let mut state = LearnerState {
         params: policy.init_params(1),
         adam: ganglion_common::nn::Adam::new(policy.num_params(), 1e-5),
@@ -134,7 +143,10 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
     rollout.rewards[5] = f32::NAN;
     let before = state.params.clone();
     let stats = update(&policy, &cfg, &mut state, &rollout, &norm, 3e-4);
-    assert!(stats.skipped > 0, "a NaN reward must make minibatches non-finite");
+    assert!(
+        stats.skipped > 0,
+        "a NaN reward must make minibatches non-finite"
+    );
     // Minibatches that touch the poisoned GAE span are skipped; θ stays finite either way.
     assert!(state.params.iter().all(|p| p.is_finite()));
     let poisoned_everything = stats.skipped == cfg.epochs * cfg.minibatches;
