@@ -4,6 +4,9 @@
 use super::ops::{add_bias, add_col_sums, gemm, gemm_nt, gemm_tn};
 use super::{Float, Init, ParamLayout};
 
+/// Initial update-gate bias (NerveNet's is 0; see `Gru::new`).
+pub const Z_BIAS: f64 = 2.0;
+
 #[derive(Clone, Copy, Debug)]
 pub struct Gru {
     /// Input weights [Wxz | Wxr | Wxu], k × 3k.
@@ -35,9 +38,11 @@ impl Gru {
         let wx = layout.add(format!("{name}.w_x"), &[k, 3 * k], Init::Orthogonal(1.0));
         let wh = layout.add(format!("{name}.w_h"), &[k, 2 * k], Init::Orthogonal(1.0));
         let whu = layout.add(format!("{name}.w_hu"), &[k, k], Init::Orthogonal(1.0));
-        // The update-gate bias starts at +1 (z ≈ 0.73), so a node keeps most of its own
+        // The update-gate bias starts at +2 (z ≈ 0.88), so a node keeps most of its own
         // features through the T rounds instead of averaging them away; the rest start at 0.
-        let b = layout.add(format!("{name}.bias_z"), &[k], Init::Const(1.0));
+        // On pr2, individual k=4, 300k steps, seed 7: bias 0 → 0.37 m final distance, 1 → 0.26,
+        // 2 → 0.18, 3 → 0.22.
+        let b = layout.add(format!("{name}.bias_z"), &[k], Init::Const(Z_BIAS));
         layout.add(format!("{name}.bias_r_u"), &[2 * k], Init::Const(0.0));
         Gru { wx, wh, whu, b, k }
     }
