@@ -247,16 +247,7 @@ impl Sim {
     fn init_state(&mut self, robot: &Robot, init: &SimInit) {
         let n_hinges = robot.hinges.len();
         // Forward kinematics first settles the root type (fixed or free) and so the DoF count.
-        {
-            let Sim {
-                world, multibody, ..
-            } = self;
-            let mb = world
-                .multibody_joints
-                .get_multibody_mut(*multibody)
-                .expect("multibody exists");
-            mb.forward_kinematics(&world.bodies, true);
-        }
+        self.forward_kinematics(false);
         let hinge_link = self.hinge_link.clone();
         let link_bodies = self.link_bodies.clone();
         let mb = self.multibody_mut();
@@ -302,6 +293,12 @@ impl Sim {
         }
         self.hinge_dof = hinge_dof;
         self.hinge_link_id = hinge_link_id;
+        self.forward_kinematics(true);
+    }
+
+    /// Forward kinematics from the generalized coordinates; with `move_bodies`, the rigid bodies
+    /// are placed too.
+    fn forward_kinematics(&mut self, move_bodies: bool) {
         let Sim {
             world, multibody, ..
         } = self;
@@ -310,7 +307,9 @@ impl Sim {
             .get_multibody_mut(*multibody)
             .expect("multibody exists");
         mb.forward_kinematics(&world.bodies, true);
-        mb.update_rigid_bodies(&mut world.bodies, true);
+        if move_bodies {
+            mb.update_rigid_bodies(&mut world.bodies, true);
+        }
     }
 
     fn multibody(&self) -> &Multibody {
