@@ -3,8 +3,7 @@
 use crate::config::PpoConfig;
 use crate::ppo::LearnerState;
 use ganglion_common::env::{Env, EnvKind};
-use ganglion_common::nn::{Adam, gemm, matmul_flops};
-use ganglion_common::norm::RunningStats;
+use ganglion_common::nn::{gemm, matmul_flops};
 use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
 use ganglion_common::rng::Rng;
 use ganglion_common::rollout::{EnvGroup, collect_all, split_groups};
@@ -75,27 +74,6 @@ pub fn sim(steps: usize, repeats: usize, as_json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A fresh learner state for `policy` over `n_envs` envs.
-fn fresh_state(
-    policy: &Policy,
-    env: &dyn Env,
-    cfg: &PpoConfig,
-    n_envs: usize,
-    seed: u64,
-) -> LearnerState {
-    LearnerState {
-        params: policy.init_params(seed),
-        adam: Adam::new(policy.num_params(), cfg.adam_eps as f32),
-        obs_stats: RunningStats::new(policy.obs_dim),
-        obs_groups: env.layout().stat_groups(),
-        ret_stats: RunningStats::new(1),
-        ret_acc: vec![0.0; n_envs],
-        rng: Rng::new(seed),
-        step: 0,
-        iteration: 0,
-    }
-}
-
 /// GFLOP/s of one large f32 matmul on faer (one thread), the best of three.
 fn faer_peak_gflops() -> f64 {
     let n = 1024;
@@ -133,7 +111,7 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
             };
             let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
                 .map_err(anyhow::Error::msg)?;
-            let mut state = fresh_state(&pol, env.as_ref(), &cfg, n_envs, 1);
+            let mut state = LearnerState::new(&pol, env.layout(), &cfg, n_envs, 1);
             let norm = state.obs_stats.normaliser(cfg.obs_clip as f32);
             let mut group = EnvGroup::new(kind, 1, 0, n_envs);
             let rollout = group.collect(&pol, &state.params, &norm, cfg.steps_per_env(n_envs));
@@ -205,7 +183,7 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
     };
     let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
         .map_err(anyhow::Error::msg)?;
-    let mut state = fresh_state(&pol, env.as_ref(), &cfg, n_envs, 1);
+    let mut state = LearnerState::new(&pol, env.layout(), &cfg, n_envs, 1);
     let mut groups = split_groups(kind, 1, n_envs, cfg.threads);
     let (mut collect_s, mut update_s) = (0.0, 0.0);
     let start = Instant::now();

@@ -13,11 +13,13 @@
 //!    and returns into the running statistics.
 
 use crate::config::PpoConfig;
+use ganglion_common::env::ObsLayout;
 use ganglion_common::nn::{Adam, Float, clip_grad_norm};
 use ganglion_common::norm::{Normaliser, RunningStats};
 use ganglion_common::policy::{Policy, entropy, log_prob, log_prob_backward};
-use ganglion_common::rng::Rng;
+use ganglion_common::rng::{Rng, derive_seed};
 use ganglion_common::rollout::Rollout;
+use ganglion_common::rollout::{STREAM_INIT, STREAM_LEARNER};
 
 /// Everything that evolves during training, and so goes into a checkpoint.
 #[derive(Clone, Debug)]
@@ -39,6 +41,30 @@ pub struct LearnerState {
     pub step: u64,
     /// Iterations completed.
     pub iteration: u64,
+}
+
+impl LearnerState {
+    /// The state a run starts from: θ from (run seed, init stream), fresh Adam and statistics,
+    /// and the learner's own stream from (run seed, learner stream).
+    pub fn new(
+        policy: &Policy,
+        obs: &ObsLayout,
+        cfg: &PpoConfig,
+        n_envs: usize,
+        run_seed: u64,
+    ) -> Self {
+        LearnerState {
+            params: policy.init_params(derive_seed(run_seed, &[STREAM_INIT])),
+            adam: Adam::new(policy.num_params(), cfg.adam_eps as f32),
+            obs_stats: RunningStats::new(policy.obs_dim),
+            obs_groups: obs.stat_groups(),
+            ret_stats: RunningStats::new(1),
+            ret_acc: vec![0.0; n_envs],
+            rng: Rng::new(derive_seed(run_seed, &[STREAM_LEARNER])),
+            step: 0,
+            iteration: 0,
+        }
+    }
 }
 
 /// Diagnostics of one update, averaged over its minibatches.

@@ -7,11 +7,8 @@ use crate::run::{self, RunFile, RunSection};
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Checkpoint, Meta};
 use ganglion_common::env::EnvKind;
-use ganglion_common::nn::Adam;
-use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::{Policy, PolicySpec};
-use ganglion_common::rng::{Rng, derive_seed};
-use ganglion_common::rollout::{STREAM_INIT, STREAM_LEARNER, collect_all, split_groups};
+use ganglion_common::rollout::{collect_all, split_groups};
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -66,17 +63,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let config_text = run_file.to_toml();
     write_file(&dir.join("config.toml"), &config_text)?;
 
-    let mut state = LearnerState {
-        params: policy.init_params(derive_seed(args.seed, &[STREAM_INIT])),
-        adam: Adam::new(policy.num_params(), cfg.adam_eps as f32),
-        obs_stats: RunningStats::new(policy.obs_dim),
-        obs_groups: env.layout().stat_groups(),
-        ret_stats: RunningStats::new(1),
-        ret_acc: vec![0.0; args.envs],
-        rng: Rng::new(derive_seed(args.seed, &[STREAM_LEARNER])),
-        step: 0,
-        iteration: 0,
-    };
+    let mut state = LearnerState::new(&policy, env.layout(), &cfg, args.envs, args.seed);
     let mut groups = split_groups(args.env, args.seed, args.envs, cfg.threads);
     let iterations = cfg.iterations_for(args.steps, args.envs);
     let steps_per_env = cfg.steps_per_env(args.envs);

@@ -126,17 +126,7 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
         epochs: 2,
         ..PpoConfig::default()
     };
-    let mut state = LearnerState {
-        params: policy.init_params(1),
-        adam: ganglion_common::nn::Adam::new(policy.num_params(), 1e-5),
-        obs_stats: RunningStats::new(policy.obs_dim),
-        obs_groups: env.layout().stat_groups(),
-        ret_stats: RunningStats::new(1),
-        ret_acc: vec![0.0; 2],
-        rng: Rng::new(1),
-        step: 0,
-        iteration: 0,
-    };
+    let mut state = LearnerState::new(&policy, env.layout(), &cfg, 2, 1);
     let norm = state.obs_stats.normaliser(10.0);
     let mut group = ganglion_common::rollout::EnvGroup::new(kind, 1, 0, 2);
     let mut rollout = group.collect(&policy, &state.params, &norm, 32);
