@@ -3,6 +3,12 @@
 use ganglion_common::env::{Centipede, CentipedeConfig, Env, Pr2Config, Pr2Reach};
 use ganglion_common::robot::{Robot, Sim, SimInit, SimSettings};
 
+/// The settings both robots run at: 0.01 s steps, one solver iteration.
+const SETTINGS: SimSettings = SimSettings {
+    dt: 0.01,
+    solver_iterations: 1,
+};
+
 /// A sphere of radius 0.1 m and density 1000 on a hinge about z, 0.3 m from the axis.
 fn pendulum(damping: f64, armature: f64) -> Robot {
     let xml = format!(
@@ -28,14 +34,7 @@ fn pendulum_inertia() -> f64 {
 }
 
 fn spin(robot: &Robot, tau: f32, steps: usize) -> f32 {
-    let mut sim = Sim::new(
-        robot,
-        SimSettings {
-            dt: 0.01,
-            solver_iterations: 1,
-        },
-        &SimInit::default(),
-    );
+    let mut sim = Sim::new(robot, SETTINGS, &SimInit::default());
     sim.set_torques(&[tau]);
     for _ in 0..steps {
         sim.step();
@@ -69,10 +68,7 @@ fn damping_gives_tau_over_d_terminal_velocity_and_no_hidden_default() {
     let free = pendulum(0.0, 0.0);
     let mut sim = Sim::new(
         &free,
-        SimSettings {
-            dt: 0.01,
-            solver_iterations: 1,
-        },
+        SETTINGS,
         &SimInit {
             qdot: vec![1.0],
             ..SimInit::default()
@@ -91,14 +87,7 @@ fn damping_gives_tau_over_d_terminal_velocity_and_no_hidden_default() {
 #[test]
 fn pr2_masses_match_mujoco_inertiafromgeom() {
     let robot = Robot::pr2();
-    let mut sim = Sim::new(
-        &robot,
-        SimSettings {
-            dt: 0.01,
-            solver_iterations: 1,
-        },
-        &SimInit::default(),
-    );
+    let mut sim = Sim::new(&robot, SETTINGS, &SimInit::default());
     sim.step();
     let total: f32 = sim.world.bodies.iter().map(|(_, b)| b.mass()).sum();
     assert!(
@@ -205,14 +194,7 @@ fn pr2_targets_are_reachable_end_points() {
 #[test]
 fn centipede_weight_rests_on_its_contacts() {
     let robot = Robot::centipede();
-    let mut sim = Sim::new(
-        &robot,
-        SimSettings {
-            dt: 0.01,
-            solver_iterations: 1,
-        },
-        &SimInit::default(),
-    );
+    let mut sim = Sim::new(&robot, SETTINGS, &SimInit::default());
     let mut w = vec![[0.0f32; 6]; sim.num_links()];
     let mut fz = 0.0;
     for i in 0..300 {

@@ -125,7 +125,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             last_ckpt = dir
                 .join("checkpoints")
                 .join(format!("ckpt-{it:06}.safetensors"));
-            save(&last_ckpt, &policy, &state, &args, &config_text)?;
+            save(&last_ckpt, &policy, &state, &run_file.run, &config_text)?;
         }
         progress.update(it, state.step, sps, last_return);
     }
@@ -195,15 +195,15 @@ fn save(
     path: &Path,
     policy: &Policy,
     s: &LearnerState,
-    args: &TrainArgs,
+    run: &RunSection,
     config: &str,
 ) -> anyhow::Result<()> {
     let ck = Checkpoint {
         meta: Meta {
-            env: args.env.name().into(),
-            policy: args.spec.kind.name().into(),
-            k: args.spec.k,
-            head: args.spec.head.name().into(),
+            env: run.env.clone(),
+            policy: run.policy.clone(),
+            k: run.feature_dim,
+            head: run.head.clone(),
             step: s.step,
             iteration: s.iteration,
             version: ganglion_common::VERSION.into(),
