@@ -1,24 +1,215 @@
 //! ganglion-actor: the actor process, which simulates robots and runs policy inference.
 //!
-//! Actors are started by `ganglion-learner train` and exchange rollouts and weights with it
-//! over iceoryx2 shared memory. That pipeline arrives with issue 4; until then this binary
-//! only reports its version and says so.
+//! `ganglion-learner train --actors N` starts N of these, one per slot. Each steps its slot's
+//! envs with the newest weights it receives over iceoryx2, writes the rollout straight into a
+//! loaned shared-memory sample and sends it to the learner. It exits when the learner says
+//! stop, when the learner's node dies or falls silent, or when its parent dies.
+//!
+//! With `train --spawn none` the learner starts no actors; start one per slot by hand with
+//! `ganglion-actor --run-dir D --actor-id K`.
 
 use clap::Parser;
+use ganglion_common::env::EnvKind;
+use ganglion_common::policy::Policy;
+use ganglion_common::rollout::{EnvGroup, RolloutMut};
+use ganglion_common::run::{PipelineFile, RunSection};
+use ganglion_common::signals;
+use ganglion_common::wire::{self, RolloutHeader};
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
 #[derive(Parser)]
 #[command(
     name = "ganglion-actor",
     version,
-    about = "Actor process of a ganglion training run (started by ganglion-learner train)"
+    about = "Actor process of a ganglion training run: simulates its slot's envs and sends rollouts",
+    long_about = "Actor process of a ganglion training run. `ganglion-learner train --actors N` \
+starts these itself. With `train --spawn none` it starts none and waits: run \
+`ganglion-actor --run-dir D --actor-id K` once per slot K in 0..N, in other terminals. A \
+hand-started actor for a slot whose actor died takes its place."
 )]
-struct Cli {}
+struct Cli {
+    /// The run folder of a running `ganglion-learner train`.
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// This actor's slot, 0..actors; it steps global envs slot·E .. (slot+1)·E.
+    #[arg(long)]
+    actor_id: u32,
+    /// Which start of this slot this is (set by the learner; a hand-started actor takes a
+    /// fresh one from the clock).
+    #[arg(long)]
+    incarnation: Option<u32>,
+}
 
 fn main() -> ExitCode {
-    let _ = Cli::parse();
-    eprintln!(
-        "error: ganglion-actor has nothing to join yet: the actor/learner pipeline is not built"
+    let cli = Cli::parse();
+    signals::install();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ganglion-actor: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(ppid) = std::env::var("GANGLION_PARENT_PID")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        anyhow::ensure!(signals::die_with_parent(ppid), "the learner exited before this actor started");
+    }
+    let run = RunSection::read(&cli.run_dir)?;
+    let pipe = PipelineFile::read(&cli.run_dir)?;
+    anyhow::ensure!(
+        run.actors > 0 && (cli.actor_id as usize) < run.actors,
+        "--actor-id {}: this run has {} actor slots",
+        cli.actor_id,
+        run.actors
     );
-    ExitCode::from(2)
+    let kind: EnvKind = run.env_kind().map_err(anyhow::Error::msg)?;
+    let spec = run.spec().map_err(anyhow::Error::msg)?;
+    let env = kind.make();
+    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", cli.run_dir.display()))?;
+    let incarnation = cli.incarnation.unwrap_or_else(clock_incarnation);
+    let e = run.envs_per_actor();
+    let first_env = cli.actor_id as usize * e;
+    let group = EnvGroup::with_incarnation(kind, run.seed, first_env, e, incarnation);
+    let actor = Actor {
+        slot: cli.actor_id,
+        incarnation,
+        first_env,
+        n_steps: run.steps_per_env,
+        slots: run.actors,
+        run_id: pipe.run_id,
+        policy,
+        group,
+    };
+    actor.serve()
+}
+
+/// Seconds since 2025 (plus 2^16, above every learner-assigned incarnation of early starts).
+fn clock_incarnation() -> u32 {
+    let s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    (s.saturating_sub(1_735_689_600) as u32).saturating_add(1 << 20)
+}
+
+struct Actor {
+    slot: u32,
+    incarnation: u32,
+    first_env: usize,
+    n_steps: usize,
+    slots: usize,
+    run_id: String,
+    policy: Policy,
+    group: EnvGroup,
+}
+
+impl Actor {
+    fn serve(mut self) -> anyhow::Result<()> {
+        let run = self.run_id.clone();
+        let node = wire::node(&format!("ganglion-actor-{run}-{}", self.slot))?;
+        let weights = wire::weights(&node, &run, self.slots)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("weights subscriber: {e:?}"))?;
+        let shape = self.group.shape(self.n_steps);
+        let deadline = wire::BACKPRESSURE_TIMEOUT;
+        let rollouts = wire::rollouts(&node, &run, self.slots)?
+            .publisher_builder()
+            .initial_max_slice_len(shape.len())
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
+                if info.elapsed_time > deadline {
+                    iceoryx2::port::BackpressureAction::DiscardData
+                } else {
+                    iceoryx2::port::BackpressureAction::Retry
+                }
+            })
+            .create()
+            .map_err(|e| anyhow::anyhow!("rollout publisher: {e:?}"))?;
+        let listener = wire::to_actors(&node, &run, self.slots)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("event listener: {e:?}"))?;
+        let notifier = wire::to_learner(&node, &run, self.slots)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<wire::Ipc>()
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let _wake = waitset
+            .attach_notification(&listener)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let _tick = waitset
+            .attach_interval(wire::TICK)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let tag = wire::run_tag(&run);
+        let learner = wire::learner_node_name(&run);
+        let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
+        let mut last_heard = Instant::now();
+        let mut done_version: Option<u64> = None;
+        loop {
+            let mut stop = false;
+            let _ = waitset.wait_and_process_once_with_timeout(
+                |_| {
+                    let _ = listener.try_wait(|ev| {
+                        last_heard = Instant::now();
+                        stop |= ev.id == wire::EV_STOP;
+                    });
+                    CallbackProgression::Continue
+                },
+                wire::TICK,
+            );
+            if stop || signals::stop_requested() {
+                return Ok(());
+            }
+            if last_heard.elapsed() > wire::LEARNER_SILENCE
+                && (!wire::node_alive(&learner)? || last_heard.elapsed() > 3 * wire::LEARNER_SILENCE)
+            {
+                anyhow::bail!("the learner is gone (no heartbeat for {:.1} s)", last_heard.elapsed().as_secs_f64());
+            }
+            let mut newest = None;
+            while let Some(s) = weights
+                .receive()
+                .map_err(|e| anyhow::anyhow!("weights receive: {e:?}"))?
+            {
+                newest = Some(s);
+            }
+            let Some(sample) = newest else { continue };
+            let h = *sample.user_header();
+            if done_version.is_some_and(|v| h.version <= v) {
+                continue;
+            }
+            let (params, norm) = match h.open(tag, n_params, n_norm, sample.payload()) {
+                Ok(x) => x,
+                Err(e) => {
+                    eprintln!("ganglion-actor {}: dropped weights version {}: {e}", self.slot, h.version);
+                    continue;
+                }
+            };
+            let mut out = rollouts
+                .loan_slice(shape.len())
+                .map_err(|e| anyhow::anyhow!("rollout loan: {e:?}"))?;
+            let view = RolloutMut::new(shape, out.payload_mut());
+            self.group.collect_into(&self.policy, params, &norm, view);
+            drop(sample);
+            *out.user_header_mut() = RolloutHeader::new(tag, self.slot, self.incarnation, h.version, self.first_env, shape);
+            let reached = out.send().map_err(|e| anyhow::anyhow!("rollout send: {e:?}"))?;
+            let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
+            if reached == 0 {
+                eprintln!("ganglion-actor {}: rollout for version {} reached no learner", self.slot, h.version);
+            }
+            done_version = Some(h.version);
+        }
+    }
 }

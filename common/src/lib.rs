@@ -4,6 +4,10 @@
 //! - [`env`]: the [`env::Env`] trait and the PR2 reach and Centipede tasks;
 //! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
+//! - [`rollout`]: collection into flat rollout buffers;
+//! - [`run`]: the run folder's files every process of a run reads;
+//! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent;
+//! - [`wire`]: the iceoryx2 services, headers and checks between learner and actors;
 //! - [`rng`]: the deterministic random streams every seed goes through.
 
 pub mod checkpoint;
@@ -14,6 +18,9 @@ pub mod policy;
 pub mod rng;
 pub mod robot;
 pub mod rollout;
+pub mod run;
+pub mod signals;
+pub mod wire;
 
 /// The everyday types.
 pub mod prelude {

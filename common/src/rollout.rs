@@ -3,6 +3,9 @@
 //! Both the in-process learner and the actor processes collect through [`EnvGroup`], so a
 //! rollout is the same bits wherever it is collected. Each env's episode seeds and action noise
 //! come from streams derived from (run seed, global env index).
+//!
+//! A rollout is one flat `[f32]` buffer of sections (see [`RolloutShape`]), so an actor can
+//! write it straight into a loaned shared-memory sample and the learner can read it in place.
 
 use crate::env::{Env, EnvKind};
 use crate::norm::Normaliser;
@@ -15,43 +18,225 @@ pub const STREAM_ACTIONS: u64 = 2;
 pub const STREAM_LEARNER: u64 = 3;
 pub const STREAM_INIT: u64 = 4;
 
-/// One env step of every env in a group, env-major within the rollout.
-#[derive(Clone, Debug, Default)]
-pub struct Rollout {
+/// Step flags, stored as small integers in the `flags` section (exact in f32).
+pub const FLAG_TERMINATED: u32 = 1;
+pub const FLAG_TRUNCATED: u32 = 2;
+
+/// The sections of a rollout buffer, in order. Every section is env-major:
+/// `[env][t][width]`, so the envs of consecutive groups concatenate section by section.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Section {
+    /// Raw observations, `obs_dim` per step.
+    Obs,
+    /// Unclipped sampled actions, `n_act` per step.
+    Actions,
+    /// Log-probability of each sampled action.
+    Logp,
+    /// Raw rewards.
+    Rewards,
+    /// [`FLAG_TERMINATED`] | [`FLAG_TRUNCATED`] per step.
+    Flags,
+    /// The final observation of a truncated step (zeros elsewhere), for bootstrapping.
+    FinalObs,
+    /// The observation after each env's last step, `obs_dim` per env.
+    NextObs,
+}
+
+pub const SECTIONS: [Section; 7] = [
+    Section::Obs,
+    Section::Actions,
+    Section::Logp,
+    Section::Rewards,
+    Section::Flags,
+    Section::FinalObs,
+    Section::NextObs,
+];
+
+/// The sizes of one rollout: `n_envs` envs stepped `n_steps` times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RolloutShape {
     pub n_envs: usize,
     pub n_steps: usize,
     pub obs_dim: usize,
     pub n_act: usize,
-    /// Raw observations `[env][t][obs_dim]`.
-    pub obs: Vec<f32>,
-    /// Unclipped sampled actions `[env][t][n_act]`.
-    pub actions: Vec<f32>,
-    pub logp: Vec<f32>,
-    /// Raw rewards.
-    pub rewards: Vec<f32>,
-    pub terminated: Vec<bool>,
-    pub truncated: Vec<bool>,
-    /// The final observation of a truncated step (zeros elsewhere), for bootstrapping.
-    pub final_obs: Vec<f32>,
-    /// The observation after the last step of each env, `[env][obs_dim]`.
-    pub next_obs: Vec<f32>,
-    /// Returns and lengths of the episodes that ended in this rollout.
-    pub episodes: Vec<(f64, usize)>,
 }
 
-impl Rollout {
-    pub fn idx(&self, env: usize, t: usize) -> usize {
-        env * self.n_steps + t
+impl RolloutShape {
+    /// Floats one env contributes to `s`.
+    pub fn per_env(&self, s: Section) -> usize {
+        let (t, d, a) = (self.n_steps, self.obs_dim, self.n_act);
+        match s {
+            Section::Obs | Section::FinalObs => t * d,
+            Section::Actions => t * a,
+            Section::Logp | Section::Rewards | Section::Flags => t,
+            Section::NextObs => d,
+        }
+    }
+
+    /// Start of section `s` in the flat buffer.
+    pub fn offset(&self, s: Section) -> usize {
+        SECTIONS
+            .iter()
+            .take_while(|x| **x != s)
+            .map(|x| self.n_envs * self.per_env(*x))
+            .sum()
+    }
+
+    /// Total floats of the flat buffer.
+    pub fn len(&self) -> usize {
+        SECTIONS.iter().map(|s| self.n_envs * self.per_env(*s)).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn with_envs(&self, n_envs: usize) -> Self {
+        RolloutShape { n_envs, ..*self }
     }
 }
 
-/// Envs with global indices, their streams and their in-progress episode stats.
+/// A collected rollout: its shape and the flat buffer.
+#[derive(Clone, Debug)]
+pub struct Rollout {
+    pub shape: RolloutShape,
+    pub data: Vec<f32>,
+}
+
+impl Rollout {
+    pub fn zeros(shape: RolloutShape) -> Self {
+        Rollout {
+            shape,
+            data: vec![0.0; shape.len()],
+        }
+    }
+
+    /// Section `s` over all envs.
+    pub fn section(&self, s: Section) -> &[f32] {
+        let o = self.shape.offset(s);
+        &self.data[o..o + self.shape.n_envs * self.shape.per_env(s)]
+    }
+
+    pub fn section_mut(&mut self, s: Section) -> &mut [f32] {
+        let o = self.shape.offset(s);
+        let n = self.shape.n_envs * self.shape.per_env(s);
+        &mut self.data[o..o + n]
+    }
+
+    /// Flat step index of env `env` at time `t`.
+    pub fn idx(&self, env: usize, t: usize) -> usize {
+        env * self.shape.n_steps + t
+    }
+
+    pub fn obs(&self) -> &[f32] {
+        self.section(Section::Obs)
+    }
+
+    pub fn actions(&self) -> &[f32] {
+        self.section(Section::Actions)
+    }
+
+    pub fn logp(&self) -> &[f32] {
+        self.section(Section::Logp)
+    }
+
+    pub fn rewards(&self) -> &[f32] {
+        self.section(Section::Rewards)
+    }
+
+    pub fn final_obs(&self) -> &[f32] {
+        self.section(Section::FinalObs)
+    }
+
+    pub fn next_obs(&self) -> &[f32] {
+        self.section(Section::NextObs)
+    }
+
+    pub fn terminated(&self, i: usize) -> bool {
+        self.section(Section::Flags)[i] as u32 & FLAG_TERMINATED != 0
+    }
+
+    pub fn truncated(&self, i: usize) -> bool {
+        self.section(Section::Flags)[i] as u32 & FLAG_TRUNCATED != 0
+    }
+
+    /// Copies the rollout of envs `first_env..` held in `part` (laid out as `shape`) into
+    /// place. This is the learner's batch assembly, the one copy on a rollout's way.
+    pub fn place(&mut self, first_env: usize, shape: RolloutShape, part: &[f32]) {
+        debug_assert_eq!(part.len(), shape.len());
+        for s in SECTIONS {
+            let w = shape.per_env(s);
+            let src = &part[shape.offset(s)..shape.offset(s) + shape.n_envs * w];
+            let dst = self.shape.offset(s) + first_env * w;
+            self.data[dst..dst + src.len()].copy_from_slice(src);
+        }
+    }
+
+    /// A writable view of the whole buffer.
+    pub fn view_mut(&mut self) -> RolloutMut<'_> {
+        RolloutMut::new(self.shape, &mut self.data)
+    }
+}
+
+/// A writable rollout over a borrowed buffer: an owned [`Rollout`] or a loaned sample.
+pub struct RolloutMut<'a> {
+    shape: RolloutShape,
+    /// One slice per [`SECTIONS`] entry.
+    parts: Vec<&'a mut [f32]>,
+}
+
+impl<'a> RolloutMut<'a> {
+    /// Splits `buf` (of `shape.len()` floats) into its sections.
+    pub fn new(shape: RolloutShape, mut buf: &'a mut [f32]) -> Self {
+        assert_eq!(buf.len(), shape.len(), "rollout buffer size");
+        let mut parts = Vec::with_capacity(SECTIONS.len());
+        for s in SECTIONS {
+            let (head, rest) = buf.split_at_mut(shape.n_envs * shape.per_env(s));
+            parts.push(head);
+            buf = rest;
+        }
+        RolloutMut { shape, parts }
+    }
+
+    /// Splits into views of consecutive env ranges of `counts` envs each (for threads).
+    pub fn split_envs(self, counts: &[usize]) -> Vec<RolloutMut<'a>> {
+        assert_eq!(counts.iter().sum::<usize>(), self.shape.n_envs);
+        let mut out: Vec<RolloutMut<'a>> = counts
+            .iter()
+            .map(|&n| RolloutMut {
+                shape: self.shape.with_envs(n),
+                parts: Vec::new(),
+            })
+            .collect();
+        for (s, part) in SECTIONS.iter().zip(self.parts) {
+            let w = self.shape.per_env(*s);
+            let mut rest = part;
+            for (view, &n) in out.iter_mut().zip(counts) {
+                let (head, tail) = rest.split_at_mut(n * w);
+                view.parts.push(head);
+                rest = tail;
+            }
+        }
+        out
+    }
+
+    fn part(&mut self, s: Section) -> &mut [f32] {
+        let i = SECTIONS.iter().position(|x| *x == s).expect("known section");
+        self.parts[i]
+    }
+
+    /// The `width` floats of step (env, t) in section `s`.
+    fn at(&mut self, s: Section, env: usize, t: usize, width: usize) -> &mut [f32] {
+        let i = env * self.shape.n_steps + t;
+        &mut self.part(s)[i * width..(i + 1) * width]
+    }
+}
+
+/// Envs with global indices and their streams.
 pub struct EnvGroup {
     envs: Vec<Box<dyn Env>>,
     episode_rngs: Vec<Rng>,
     action_rngs: Vec<Rng>,
-    ep_return: Vec<f64>,
-    ep_len: Vec<usize>,
     obs_dim: usize,
     n_act: usize,
 }
@@ -59,23 +244,30 @@ pub struct EnvGroup {
 impl EnvGroup {
     /// Envs `first_global..first_global + n` of a run seeded `run_seed`, each reset.
     pub fn new(kind: EnvKind, run_seed: u64, first_global: usize, n: usize) -> Self {
+        Self::with_incarnation(kind, run_seed, first_global, n, 0)
+    }
+
+    /// As [`EnvGroup::new`] for the `incarnation`-th start of these envs. Incarnation 0 is a
+    /// run's first start; a respawned actor's envs draw fresh streams instead of replaying the
+    /// episodes its predecessor already ran.
+    pub fn with_incarnation(
+        kind: EnvKind,
+        run_seed: u64,
+        first_global: usize,
+        n: usize,
+        incarnation: u32,
+    ) -> Self {
+        let stream = |key: u64, i: usize| {
+            let g = (first_global + i) as u64;
+            let seed = match incarnation {
+                0 => derive_seed(run_seed, &[key, g]),
+                inc => derive_seed(run_seed, &[key, g, inc as u64]),
+            };
+            Rng::new(seed)
+        };
         let mut envs: Vec<Box<dyn Env>> = (0..n).map(|_| kind.make()).collect();
-        let mut episode_rngs: Vec<Rng> = (0..n)
-            .map(|i| {
-                Rng::new(derive_seed(
-                    run_seed,
-                    &[STREAM_EPISODES, (first_global + i) as u64],
-                ))
-            })
-            .collect();
-        let action_rngs = (0..n)
-            .map(|i| {
-                Rng::new(derive_seed(
-                    run_seed,
-                    &[STREAM_ACTIONS, (first_global + i) as u64],
-                ))
-            })
-            .collect();
+        let mut episode_rngs: Vec<Rng> = (0..n).map(|i| stream(STREAM_EPISODES, i)).collect();
+        let action_rngs = (0..n).map(|i| stream(STREAM_ACTIONS, i)).collect();
         for (e, r) in envs.iter_mut().zip(&mut episode_rngs) {
             e.reset(r.next_u64());
         }
@@ -84,8 +276,6 @@ impl EnvGroup {
             envs,
             episode_rngs,
             action_rngs,
-            ep_return: vec![0.0; n],
-            ep_len: vec![0; n],
             obs_dim,
             n_act,
         }
@@ -99,6 +289,16 @@ impl EnvGroup {
         self.envs.is_empty()
     }
 
+    /// The shape of a rollout of `n_steps` steps of this group.
+    pub fn shape(&self, n_steps: usize) -> RolloutShape {
+        RolloutShape {
+            n_envs: self.envs.len(),
+            n_steps,
+            obs_dim: self.obs_dim,
+            n_act: self.n_act,
+        }
+    }
+
     /// Steps every env `n_steps` times with `params` under the frozen `norm`.
     pub fn collect(
         &mut self,
@@ -107,85 +307,100 @@ impl EnvGroup {
         norm: &Normaliser,
         n_steps: usize,
     ) -> Rollout {
+        let mut r = Rollout::zeros(self.shape(n_steps));
+        self.collect_into(policy, params, norm, r.view_mut());
+        r
+    }
+
+    /// Steps every env `out`'s `n_steps` times, writing straight into `out`, which may be
+    /// uninitialised garbage: every float of it is written.
+    pub fn collect_into(
+        &mut self,
+        policy: &Policy,
+        params: &[f32],
+        norm: &Normaliser,
+        mut out: RolloutMut<'_>,
+    ) {
         let (n, d, a) = (self.envs.len(), self.obs_dim, self.n_act);
-        let mut r = Rollout {
-            n_envs: n,
-            n_steps,
-            obs_dim: d,
-            n_act: a,
-            obs: vec![0.0; n * n_steps * d],
-            actions: vec![0.0; n * n_steps * a],
-            logp: vec![0.0; n * n_steps],
-            rewards: vec![0.0; n * n_steps],
-            terminated: vec![false; n * n_steps],
-            truncated: vec![false; n * n_steps],
-            final_obs: vec![0.0; n * n_steps * d],
-            next_obs: vec![0.0; n * d],
-            episodes: Vec::new(),
-        };
+        assert_eq!(out.shape, self.shape(out.shape.n_steps), "rollout shape");
         let mut raw = vec![0.0f32; n * d];
         let mut normed = vec![0.0f32; n * d];
-        for t in 0..n_steps {
+        for t in 0..out.shape.n_steps {
             for (e, env) in self.envs.iter().enumerate() {
                 raw[e * d..(e + 1) * d].copy_from_slice(env.obs());
             }
             norm.apply(&raw, &mut normed);
             let (actions, logp) = policy.sample(params, &normed, n, &mut self.action_rngs);
             for e in 0..n {
-                let i = r.idx(e, t);
-                r.obs[i * d..(i + 1) * d].copy_from_slice(&raw[e * d..(e + 1) * d]);
-                r.actions[i * a..(i + 1) * a].copy_from_slice(&actions[e * a..(e + 1) * a]);
-                r.logp[i] = logp[e];
-                let out = self.envs[e]
-                    .step(&actions[e * a..(e + 1) * a])
+                out.at(Section::Obs, e, t, d)
+                    .copy_from_slice(&raw[e * d..(e + 1) * d]);
+                let act = &actions[e * a..(e + 1) * a];
+                out.at(Section::Actions, e, t, a).copy_from_slice(act);
+                out.at(Section::Logp, e, t, 1)[0] = logp[e];
+                let step = self.envs[e]
+                    .step(act)
                     .expect("sampled actions are finite and sized");
-                r.rewards[i] = out.reward;
-                r.terminated[i] = out.terminated;
-                r.truncated[i] = out.truncated;
-                self.ep_return[e] += out.reward as f64;
-                self.ep_len[e] += 1;
-                if out.done() {
-                    if out.truncated {
-                        r.final_obs[i * d..(i + 1) * d].copy_from_slice(self.envs[e].obs());
-                    }
-                    r.episodes.push((self.ep_return[e], self.ep_len[e]));
-                    self.ep_return[e] = 0.0;
-                    self.ep_len[e] = 0;
+                out.at(Section::Rewards, e, t, 1)[0] = step.reward;
+                let flags = (step.terminated as u32) * FLAG_TERMINATED
+                    | (step.truncated as u32) * FLAG_TRUNCATED;
+                out.at(Section::Flags, e, t, 1)[0] = flags as f32;
+                let fin = out.at(Section::FinalObs, e, t, d);
+                if step.truncated {
+                    fin.copy_from_slice(self.envs[e].obs());
+                } else {
+                    fin.fill(0.0);
+                }
+                if step.done() {
                     let seed = self.episode_rngs[e].next_u64();
                     self.envs[e].reset(seed);
                 }
             }
         }
         for (e, env) in self.envs.iter().enumerate() {
-            r.next_obs[e * d..(e + 1) * d].copy_from_slice(env.obs());
+            out.part(Section::NextObs)[e * d..(e + 1) * d].copy_from_slice(env.obs());
         }
-        r
     }
 }
 
-impl Rollout {
-    /// Concatenates rollouts of consecutive env ranges into one, in env order.
-    pub fn concat(parts: Vec<Rollout>) -> Rollout {
-        let mut it = parts.into_iter();
-        let mut out = it.next().expect("at least one rollout");
-        for r in it {
-            assert_eq!(
-                (r.n_steps, r.obs_dim, r.n_act),
-                (out.n_steps, out.obs_dim, out.n_act),
-                "rollouts of one run"
-            );
-            out.n_envs += r.n_envs;
-            out.obs.extend(r.obs);
-            out.actions.extend(r.actions);
-            out.logp.extend(r.logp);
-            out.rewards.extend(r.rewards);
-            out.terminated.extend(r.terminated);
-            out.truncated.extend(r.truncated);
-            out.final_obs.extend(r.final_obs);
-            out.next_obs.extend(r.next_obs);
-            out.episodes.extend(r.episodes);
+/// Episode returns and lengths, tracked from a run's rewards and flags in global env order.
+/// The learner keeps one, so in-process and actor runs report the same episodes.
+pub struct EpisodeTracker {
+    ret: Vec<f64>,
+    len: Vec<usize>,
+}
+
+impl EpisodeTracker {
+    pub fn new(n_envs: usize) -> Self {
+        EpisodeTracker {
+            ret: vec![0.0; n_envs],
+            len: vec![0; n_envs],
         }
-        out
+    }
+
+    /// Forgets the episodes in flight on envs `envs` (their actor was respawned).
+    pub fn restart(&mut self, envs: std::ops::Range<usize>) {
+        for e in envs {
+            self.ret[e] = 0.0;
+            self.len[e] = 0;
+        }
+    }
+
+    /// The (return, length) of every episode that ended in `r`.
+    pub fn track(&mut self, r: &Rollout) -> Vec<(f64, usize)> {
+        let mut done = Vec::new();
+        for e in 0..r.shape.n_envs {
+            for t in 0..r.shape.n_steps {
+                let i = r.idx(e, t);
+                self.ret[e] += r.rewards()[i] as f64;
+                self.len[e] += 1;
+                if r.terminated(i) || r.truncated(i) {
+                    done.push((self.ret[e], self.len[e]));
+                    self.ret[e] = 0.0;
+                    self.len[e] = 0;
+                }
+            }
+        }
+        done
     }
 }
 
@@ -200,9 +415,9 @@ pub fn split_groups(kind: EnvKind, run_seed: u64, n_envs: usize, parts: usize) -
         .collect()
 }
 
-/// Collects every group on its own thread and concatenates the rollouts in env order. Since
-/// inference is batch-invariant and every env has its own streams, the result is the same
-/// bits as one group holding all the envs.
+/// Collects every group on its own thread into one rollout, in env order. Since inference is
+/// batch-invariant and every env has its own streams, the result is the same bits as one group
+/// holding all the envs.
 pub fn collect_all(
     groups: &mut [EnvGroup],
     policy: &Policy,
@@ -210,18 +425,14 @@ pub fn collect_all(
     norm: &Normaliser,
     n_steps: usize,
 ) -> Rollout {
-    if groups.len() == 1 {
-        return groups[0].collect(policy, params, norm, n_steps);
-    }
-    let parts = std::thread::scope(|s| {
-        let handles: Vec<_> = groups
-            .iter_mut()
-            .map(|g| s.spawn(move || g.collect(policy, params, norm, n_steps)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("collector thread"))
-            .collect()
+    let counts: Vec<usize> = groups.iter().map(|g| g.len()).collect();
+    let shape = groups[0].shape(n_steps).with_envs(counts.iter().sum());
+    let mut r = Rollout::zeros(shape);
+    let views = r.view_mut().split_envs(&counts);
+    std::thread::scope(|s| {
+        for (g, v) in groups.iter_mut().zip(views) {
+            s.spawn(move || g.collect_into(policy, params, norm, v));
+        }
     });
-    Rollout::concat(parts)
+    r
 }

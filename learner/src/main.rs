@@ -7,9 +7,12 @@ mod bench;
 mod config;
 mod describe;
 mod eval;
+mod pipeline;
 mod ppo;
+mod progress;
 mod rollout;
 mod run;
+mod supervisor;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -34,28 +37,41 @@ enum Command {
     /// Train a policy with PPO and write metrics and checkpoints into a run folder.
     ///
     /// The defaults train the paper's method (individual features, linear per-joint heads,
-    /// k = 4) on the PR2 reach task for 1M steps, in-process.
+    /// k = 4) on the PR2 reach task for 1M steps, with 2 actor processes of 4 envs each.
+    /// Ctrl-C checkpoints, stops the actors and exits 0; `--resume` continues from there.
     Train {
         /// The task: pr2 or centipede.
         #[arg(long, default_value = "pr2", value_parser = parse_env)]
         env: EnvKind,
         #[command(flatten)]
         policy: PolicyArgs,
-        /// Env steps to train for, rounded up to whole iterations.
-        #[arg(long, default_value_t = 1_000_000)]
-        steps: u64,
+        /// Env steps to train for, rounded up to whole iterations [default: 1000000; with
+        /// --resume, the run's own total].
+        #[arg(long)]
+        steps: Option<u64>,
         /// Run seed: weights, env episodes and action noise all derive from it.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Run folder (default recordings/<env>-<policy>-k<K>-<UTC time>/).
         #[arg(long)]
         run_dir: Option<PathBuf>,
-        /// Actor processes; 0 collects in this process.
-        #[arg(long, default_value_t = 0)]
+        /// Actor processes collecting over iceoryx2; 0 collects in this process.
+        #[arg(long, default_value_t = 2)]
         actors: usize,
-        /// Envs stepped together when collecting in-process.
-        #[arg(long, default_value_t = 8)]
-        envs: usize,
+        /// Envs per actor process (with --actors N > 0 the run has N × E envs).
+        #[arg(long, default_value_t = 4)]
+        envs_per_actor: usize,
+        /// Envs stepped together in-process (--actors 0) [default: 8].
+        #[arg(long)]
+        envs: Option<usize>,
+        /// `auto` starts the actors; `none` starts none and waits for
+        /// `ganglion-actor --run-dir D --actor-id K`, one per slot, started by hand.
+        #[arg(long, default_value = "auto", value_parser = ["auto", "none"])]
+        spawn: String,
+        /// Continue the run in --run-dir from its newest checkpoint, with its config.toml
+        /// (the command line's env, policy, seed and actor options are not used).
+        #[arg(long)]
+        resume: bool,
         /// TOML file overriding PPO settings (keys as in the run's config.toml [ppo] table).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -189,7 +205,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             seed,
             run_dir,
             actors,
+            envs_per_actor,
             envs,
+            spawn,
+            resume,
             config,
             json,
         } => train::run(train::TrainArgs {
@@ -204,6 +223,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_dir,
             actors,
             envs,
+            envs_per_actor,
+            spawn: spawn == "auto",
+            resume,
             config,
             json,
         }),

@@ -263,11 +263,12 @@ pub fn update(
     norm: &Normaliser,
     lr: f64,
 ) -> UpdateStats {
-    let (n_envs, n_steps, d, a) = (r.n_envs, r.n_steps, r.obs_dim, r.n_act);
+    let sh = r.shape;
+    let (n_envs, n_steps, d, a) = (sh.n_envs, sh.n_steps, sh.obs_dim, sh.n_act);
     let batch = n_envs * n_steps;
 
     // 1. Normalise with the frozen statistics the actors used.
-    let b_obs = norm.apply_vec(&r.obs);
+    let b_obs = norm.apply_vec(r.obs());
 
     // 2. Values.
     let b_values: Vec<f64> = policy
@@ -276,14 +277,14 @@ pub fn update(
         .map(|v| *v as f64)
         .collect();
     let next_v: Vec<f64> = policy
-        .values(&state.params, &norm.apply_vec(&r.next_obs), n_envs)
+        .values(&state.params, &norm.apply_vec(r.next_obs()), n_envs)
         .iter()
         .map(|v| *v as f64)
         .collect();
-    let trunc_idx: Vec<usize> = (0..batch).filter(|&i| r.truncated[i]).collect();
+    let trunc_idx: Vec<usize> = (0..batch).filter(|&i| r.truncated(i)).collect();
     let trunc_obs: Vec<f32> = trunc_idx
         .iter()
-        .flat_map(|&i| r.final_obs[i * d..(i + 1) * d].iter().copied())
+        .flat_map(|&i| r.final_obs()[i * d..(i + 1) * d].iter().copied())
         .collect();
     let trunc_v = policy.values(&state.params, &norm.apply_vec(&trunc_obs), trunc_idx.len());
 
@@ -299,18 +300,18 @@ pub fn update(
     let mut b_returns = vec![0.0f64; batch];
     for (e, &bootstrap) in next_v.iter().enumerate() {
         let span = e * n_steps..(e + 1) * n_steps;
-        let rewards: Vec<f64> = r.rewards[span.clone()]
+        let rewards: Vec<f64> = r.rewards()[span.clone()]
             .iter()
             .map(|x| *x as f64 * scale)
             .collect();
         let done: Vec<bool> = span
             .clone()
-            .map(|i| r.terminated[i] || r.truncated[i])
+            .map(|i| r.terminated(i) || r.truncated(i))
             .collect();
         let next_values: Vec<f64> = span
             .clone()
             .map(|i| {
-                if r.truncated[i] {
+                if r.truncated(i) {
                     trunc_v[trunc_idx.binary_search(&i).expect("indexed")] as f64
                 } else if i + 1 < span.end {
                     b_values[i + 1]
@@ -323,7 +324,7 @@ pub fn update(
             &rewards,
             &b_values[span.clone()],
             &next_values,
-            &r.terminated[span.clone()],
+            &span.clone().map(|i| r.terminated(i)).collect::<Vec<bool>>(),
             &done,
             cfg.gamma,
             cfg.gae_lambda,
@@ -351,9 +352,9 @@ pub fn update(
                     .collect(),
                 actions: mb_idx
                     .iter()
-                    .flat_map(|&i| r.actions[i * a..(i + 1) * a].iter().copied())
+                    .flat_map(|&i| r.actions()[i * a..(i + 1) * a].iter().copied())
                     .collect(),
-                old_logp: mb_idx.iter().map(|&i| r.logp[i]).collect(),
+                old_logp: mb_idx.iter().map(|&i| r.logp()[i]).collect(),
                 adv: mb_adv,
                 returns: mb_idx.iter().map(|&i| b_returns[i] as f32).collect(),
                 rows: mb_idx.len(),
@@ -388,15 +389,15 @@ pub fn update(
     // 6. Fold the batch into the running statistics, in global env order.
     state
         .obs_stats
-        .update_grouped(&r.obs, batch, &state.obs_groups);
+        .update_grouped(r.obs(), batch, &state.obs_groups);
     if cfg.scale_rewards {
         let mut rets = Vec::with_capacity(batch);
         for e in 0..n_envs {
             for t in 0..n_steps {
                 let i = r.idx(e, t);
-                state.ret_acc[e] = state.ret_acc[e] * cfg.gamma + r.rewards[i] as f64;
+                state.ret_acc[e] = state.ret_acc[e] * cfg.gamma + r.rewards()[i] as f64;
                 rets.push(state.ret_acc[e] as f32);
-                if r.terminated[i] || r.truncated[i] {
+                if r.terminated(i) || r.truncated(i) {
                     state.ret_acc[e] = 0.0;
                 }
             }

@@ -3,22 +3,10 @@
 use crate::config::PpoConfig;
 use anyhow::Context;
 use ganglion_common::env::EnvKind;
-use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use ganglion_common::policy::PolicySpec;
+pub use ganglion_common::run::RunSection;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// What a run was asked to do; written as the `[run]` table of `config.toml`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunSection {
-    pub env: String,
-    pub policy: String,
-    pub feature_dim: usize,
-    pub head: String,
-    pub steps: u64,
-    pub seed: u64,
-    pub envs: usize,
-}
 
 /// The whole `config.toml` of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,23 +31,11 @@ impl RunFile {
     }
 
     pub fn env_kind(&self) -> anyhow::Result<EnvKind> {
-        self.run.env.parse().map_err(anyhow::Error::msg)
+        self.run.env_kind().map_err(anyhow::Error::msg)
     }
 
     pub fn spec(&self) -> anyhow::Result<PolicySpec> {
-        Ok(PolicySpec {
-            kind: self
-                .run
-                .policy
-                .parse::<PolicyKind>()
-                .map_err(anyhow::Error::msg)?,
-            k: self.run.feature_dim,
-            head: self
-                .run
-                .head
-                .parse::<HeadKind>()
-                .map_err(anyhow::Error::msg)?,
-        })
+        self.run.spec().map_err(anyhow::Error::msg)
     }
 }
 
@@ -72,6 +48,47 @@ pub fn default_dir(env: EnvKind, spec: &PolicySpec) -> PathBuf {
 pub fn create(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir.join("checkpoints"))
         .with_context(|| format!("cannot create run folder {}", dir.display()))
+}
+
+/// Holds an exclusive `flock` on the run folder for as long as it lives, so a second learner
+/// on the same folder refuses to start.
+pub struct Lock(#[allow(dead_code)] std::fs::File);
+
+pub fn lock(dir: &Path) -> anyhow::Result<Lock> {
+    use std::os::fd::AsRawFd;
+    let path = dir.join(".lock");
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    // SAFETY: flock on a file descriptor we own.
+    let rc = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    anyhow::ensure!(
+        rc == 0,
+        "{}: another learner is already running on this run folder",
+        dir.display()
+    );
+    Ok(Lock(f))
+}
+
+/// The newest `checkpoints/ckpt-*.safetensors` of a run folder.
+pub fn latest_checkpoint(dir: &Path) -> anyhow::Result<PathBuf> {
+    let ck = dir.join("checkpoints");
+    let mut found: Vec<PathBuf> = std::fs::read_dir(&ck)
+        .with_context(|| format!("cannot read {}", ck.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("ckpt-") && n.ends_with(".safetensors"))
+        })
+        .collect();
+    found.sort();
+    found
+        .pop()
+        .with_context(|| format!("{}: no checkpoint to resume from", ck.display()))
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC, from the system clock (civil-from-days, no time-zone data).

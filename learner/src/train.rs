@@ -1,93 +1,194 @@
-//! `train`: the in-process training loop around `ppo::update`, with metrics, checkpoints and
-//! progress.
+//! `train`: the training loop around `ppo::update`, collecting in-process or through actor
+//! processes, with metrics, checkpoints, resume, Ctrl-C and progress.
 
 use crate::config::PpoConfig;
+use crate::pipeline::{Batch, Halt, Pipeline, PipelineArgs};
 use crate::ppo::{self, LearnerState, UpdateStats};
+use crate::progress::Progress;
 use crate::run::{self, RunFile, RunSection};
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Checkpoint, Meta};
 use ganglion_common::env::EnvKind;
+use ganglion_common::norm::Normaliser;
 use ganglion_common::policy::{Policy, PolicySpec};
-use ganglion_common::rollout::{collect_all, split_groups};
+use ganglion_common::rollout::{EnvGroup, EpisodeTracker, RolloutShape, collect_all};
+use ganglion_common::run::PipelineFile;
+use ganglion_common::{rng::Rng, signals, wire};
 use std::collections::BTreeMap;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub struct TrainArgs {
     pub env: EnvKind,
     pub spec: PolicySpec,
-    pub steps: u64,
+    pub steps: Option<u64>,
     pub seed: u64,
     pub run_dir: Option<PathBuf>,
     pub actors: usize,
-    pub envs: usize,
+    pub envs: Option<usize>,
+    pub envs_per_actor: usize,
+    pub spawn: bool,
+    pub resume: bool,
     pub config: Option<PathBuf>,
     pub json: bool,
 }
 
+pub const DEFAULT_STEPS: u64 = 1_000_000;
+pub const DEFAULT_ENVS: usize = 8;
+/// Each learner start's incarnations begin at `start × INCARNATIONS_PER_START`.
+const INCARNATIONS_PER_START: u32 = 1 << 16;
+
 const METRICS_HEADER: &str = "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s";
 
+/// A resolved run: its folder, files, policy and learner state.
+struct Setup {
+    dir: PathBuf,
+    _lock: run::Lock,
+    run_file: RunFile,
+    config_text: String,
+    cfg: PpoConfig,
+    kind: EnvKind,
+    policy: Policy,
+    state: LearnerState,
+    start: u32,
+}
+
+/// Where an iteration's rollout comes from.
+enum Collector {
+    InProcess(Vec<EnvGroup>),
+    Actors(Box<Pipeline>),
+}
+
+impl Collector {
+    fn collect(
+        &mut self,
+        version: u64,
+        policy: &Policy,
+        params: &[f32],
+        norm: &Normaliser,
+        shape: RolloutShape,
+        progress: &Progress,
+    ) -> Result<Batch, Halt> {
+        match self {
+            Collector::InProcess(groups) => Ok(Batch {
+                rollout: collect_all(groups, policy, params, norm, shape.n_steps),
+                restarted: Vec::new(),
+            }),
+            Collector::Actors(p) => {
+                p.collect(version, params, norm, shape, &mut |l| progress.println(l))
+            }
+        }
+    }
+
+    fn live(&self) -> Option<usize> {
+        match self {
+            Collector::InProcess(_) => None,
+            Collector::Actors(p) => Some(p.live()),
+        }
+    }
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.actors == 0,
-        "--actors {}: separate actor processes are not built yet; use --actors 0 (in-process)",
-        args.actors
-    );
-    anyhow::ensure!(args.envs >= 1, "--envs must be at least 1");
-    anyhow::ensure!(args.steps >= 1, "--steps must be at least 1");
-    let cfg = match &args.config {
-        Some(p) => PpoConfig::from_file(p)?,
-        None => PpoConfig::default(),
+    signals::install();
+    let mut s = if args.resume { resume(&args)? } else { fresh(&args)? };
+    let r = s.run_file.run.clone();
+    let run_id = wire::new_run_id();
+    PipelineFile {
+        run_id: run_id.clone(),
+        start: s.start,
+        learner_pid: std::process::id(),
+    }
+    .write(&s.dir)?;
+    let first_incarnation = s.start * INCARNATIONS_PER_START;
+    let mut collector = if r.actors == 0 {
+        let parts = s.cfg.threads.clamp(1, r.envs);
+        Collector::InProcess(
+            (0..parts)
+                .map(|p| {
+                    let (lo, hi) = (p * r.envs / parts, (p + 1) * r.envs / parts);
+                    EnvGroup::with_incarnation(s.kind, r.seed, lo, hi - lo, first_incarnation)
+                })
+                .collect(),
+        )
+    } else {
+        let p = Pipeline::start(
+            PipelineArgs {
+                run_dir: s.dir.clone(),
+                run_id,
+                slots: r.actors,
+                envs_per_actor: r.envs_per_actor(),
+                spawn: args.spawn,
+                first_incarnation,
+            },
+            s.policy.num_params(),
+            s.policy.obs_dim,
+        )?;
+        if !args.spawn {
+            eprintln!(
+                "waiting for {} actors: run `ganglion-actor --run-dir {} --actor-id K` for K in 0..{}",
+                r.actors,
+                s.dir.display(),
+                r.actors
+            );
+        }
+        Collector::Actors(Box::new(p))
     };
-    let env = args.env.make();
-    let policy = Policy::new(args.spec, env.graph(), env.layout(), env.action_dim())
-        .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
-    let dir = args
-        .run_dir
-        .clone()
-        .unwrap_or_else(|| run::default_dir(args.env, &args.spec));
-    run::create(&dir)?;
-    let run_file = RunFile {
-        run: RunSection {
-            env: args.env.name().into(),
-            policy: args.spec.kind.name().into(),
-            feature_dim: args.spec.k,
-            head: args.spec.head.name().into(),
-            steps: args.steps,
-            seed: args.seed,
-            envs: args.envs,
-        },
-        ppo: cfg.clone(),
-    };
-    let config_text = run_file.to_toml();
-    write_file(&dir.join("config.toml"), &config_text)?;
+    let result = train_loop(&mut s, &mut collector, args.json);
+    if let Collector::Actors(p) = &mut collector {
+        p.shutdown();
+    }
+    result
+}
 
-    let mut state = LearnerState::new(&policy, env.layout(), &cfg, args.envs, args.seed);
-    let mut groups = split_groups(args.env, args.seed, args.envs, cfg.threads);
-    let iterations = cfg.iterations_for(args.steps, args.envs);
-    let steps_per_env = cfg.steps_per_env(args.envs);
-    let metrics_path = dir.join("metrics.csv");
-    let mut metrics = std::fs::File::create(&metrics_path)
+fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::Result<()> {
+    let r = s.run_file.run.clone();
+    let iterations = s.cfg.iterations_for(r.steps, r.envs);
+    let env = s.kind.make();
+    let shape = RolloutShape {
+        n_envs: r.envs,
+        n_steps: r.steps_per_env,
+        obs_dim: env.layout().dim,
+        n_act: env.action_dim(),
+    };
+    let metrics_path = s.dir.join("metrics.csv");
+    let fresh_metrics = !metrics_path.exists();
+    let mut metrics = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&metrics_path)
         .with_context(|| format!("cannot write {}", metrics_path.display()))?;
-    writeln!(metrics, "{METRICS_HEADER}")?;
-
-    let progress = Progress::new(iterations);
+    if fresh_metrics {
+        writeln!(metrics, "{METRICS_HEADER}")?;
+    }
+    let progress = Progress::new(iterations, s.state.iteration);
+    let mut tracker = EpisodeTracker::new(r.envs);
     let start = Instant::now();
-    let mut last_return = f64::NAN;
-    let mut skipped = 0usize;
+    let step0 = s.state.step;
+    let (mut last_return, mut skipped, mut interrupted) = (f64::NAN, 0usize, false);
     let mut last_ckpt = PathBuf::new();
-    for it in 1..=iterations {
-        let lr = if cfg.anneal_lr {
-            cfg.lr * (1.0 - (it - 1) as f64 / iterations as f64)
+    for it in s.state.iteration + 1..=iterations {
+        let lr = if s.cfg.anneal_lr {
+            s.cfg.lr * (1.0 - (it - 1) as f64 / iterations as f64)
         } else {
-            cfg.lr
+            s.cfg.lr
         };
-        let norm = cfg.normaliser(&state.obs_stats);
+        let norm = s.cfg.normaliser(&s.state.obs_stats);
         let t0 = Instant::now();
-        let rollout = collect_all(&mut groups, &policy, &state.params, &norm, steps_per_env);
+        let batch = match collector.collect(it, &s.policy, &s.state.params, &norm, shape, &progress) {
+            Ok(b) => b,
+            Err(Halt::Interrupted) => {
+                interrupted = true;
+                break;
+            }
+            Err(Halt::Failed(e)) => return Err(e),
+        };
+        for envs in &batch.restarted {
+            tracker.restart(envs.clone());
+            s.state.ret_acc[envs.clone()].fill(0.0);
+        }
         let t1 = Instant::now();
-        let stats = ppo::update(&policy, &cfg, &mut state, &rollout, &norm, lr);
+        let stats = ppo::update(&s.policy, &s.cfg, &mut s.state, &batch.rollout, &norm, lr);
         let times = [(t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64()];
         skipped += stats.skipped;
         if stats.skipped > 0 {
@@ -96,75 +197,213 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 stats.skipped
             ));
         }
-        let n_ep = rollout.episodes.len();
-        let (mean_ret, mean_len) = if n_ep > 0 {
-            let r = rollout.episodes.iter().map(|e| e.0).sum::<f64>() / n_ep as f64;
-            let l = rollout.episodes.iter().map(|e| e.1 as f64).sum::<f64>() / n_ep as f64;
-            (r, l)
-        } else {
-            (f64::NAN, f64::NAN)
-        };
-        if n_ep > 0 {
+        let episodes = tracker.track(&batch.rollout);
+        let (mean_ret, mean_len) = mean_episode(&episodes);
+        if !episodes.is_empty() {
             last_return = mean_ret;
         }
         let wall = start.elapsed().as_secs_f64();
-        let sps = state.step as f64 / wall;
-        write_metrics(
-            &mut metrics,
-            &state,
-            wall,
-            sps,
-            n_ep,
-            mean_ret,
-            mean_len,
-            &stats,
-            lr,
-            times,
-        )?;
-        if it.is_multiple_of(cfg.checkpoint_every as u64) || it == iterations {
-            last_ckpt = dir
-                .join("checkpoints")
-                .join(format!("ckpt-{it:06}.safetensors"));
-            save(&last_ckpt, &policy, &state, &run_file.run, &config_text)?;
+        let sps = (s.state.step - step0) as f64 / wall;
+        let row = [wall, sps, episodes.len() as f64, mean_ret, mean_len, lr];
+        write_metrics(&mut metrics, &s.state, row, &stats, times)?;
+        if it.is_multiple_of(s.cfg.checkpoint_every as u64) || it == iterations {
+            last_ckpt = save(s)?;
         }
-        progress.update(it, state.step, sps, last_return);
+        progress.update(it, s.state.step, sps, last_return, collector.live());
+        if signals::stop_requested() {
+            interrupted = it < iterations;
+            break;
+        }
     }
     progress.finish();
+    if interrupted && !last_ckpt.ends_with(ckpt_name(s.state.iteration)) {
+        last_ckpt = save(s)?;
+    }
+    if interrupted {
+        eprintln!(
+            "interrupted after iteration {}: checkpoint {}; continue with `train --resume --run-dir {}`",
+            s.state.iteration,
+            last_ckpt.display(),
+            s.dir.display()
+        );
+    }
     let wall = start.elapsed().as_secs_f64();
+    let sps = (s.state.step - step0) as f64 / wall;
+    let (dropped, respawns) = match collector {
+        Collector::InProcess(_) => (0, 0),
+        Collector::Actors(p) => (p.dropped(), p.respawns()),
+    };
     let summary = serde_json::json!({
-        "steps": state.step,
-        "iterations": state.iteration,
+        "steps": s.state.step,
+        "iterations": s.state.iteration,
         "wall_s": wall,
-        "steps_per_s": state.step as f64 / wall,
+        "steps_per_s": sps,
         "mean_return": if last_return.is_finite() { serde_json::json!(last_return) } else { serde_json::Value::Null },
         "skipped_updates": skipped,
-        "run_dir": dir.display().to_string(),
+        "actors": r.actors,
+        "respawns": respawns,
+        "dropped_samples": dropped,
+        "interrupted": interrupted,
+        "run_dir": s.dir.display().to_string(),
         "checkpoint": last_ckpt.display().to_string(),
     });
-    if args.json {
+    if json {
         println!("{summary}");
     } else {
         println!(
-            "trained {} steps in {wall:.1} s ({:.0} steps/s); last mean return {last_return:.3}\ncheckpoint: {}",
-            state.step,
-            state.step as f64 / wall,
+            "trained {} steps in {wall:.1} s ({sps:.0} steps/s); last mean return {last_return:.3}\ncheckpoint: {}",
+            s.state.step,
             last_ckpt.display()
         );
     }
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
+fn mean_episode(episodes: &[(f64, usize)]) -> (f64, f64) {
+    if episodes.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = episodes.len() as f64;
+    let r = episodes.iter().map(|e| e.0).sum::<f64>() / n;
+    let l = episodes.iter().map(|e| e.1 as f64).sum::<f64>() / n;
+    (r, l)
+}
+
+/// A new run folder from the command line.
+fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
+    let cfg = match &args.config {
+        Some(p) => PpoConfig::from_file(p)?,
+        None => PpoConfig::default(),
+    };
+    let envs = if args.actors == 0 {
+        args.envs.unwrap_or(DEFAULT_ENVS)
+    } else {
+        let total = args.actors * args.envs_per_actor;
+        if let Some(n) = args.envs {
+            anyhow::ensure!(
+                n == total,
+                "--envs {n} disagrees with --actors {} × --envs-per-actor {}; with actors, leave --envs out",
+                args.actors,
+                args.envs_per_actor
+            );
+        }
+        total
+    };
+    anyhow::ensure!(envs >= 1, "--envs and --envs-per-actor must be at least 1");
+    let steps = args.steps.unwrap_or(DEFAULT_STEPS);
+    anyhow::ensure!(steps >= 1, "--steps must be at least 1");
+    let dir = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| run::default_dir(args.env, &args.spec));
+    if dir.join("config.toml").exists() {
+        anyhow::bail!(
+            "{} already holds a run; continue it with --resume, or pick another --run-dir",
+            dir.display()
+        );
+    }
+    run::create(&dir)?;
+    let lock = run::lock(&dir)?;
+    let run_file = RunFile {
+        run: RunSection {
+            env: args.env.name().into(),
+            policy: args.spec.kind.name().into(),
+            feature_dim: args.spec.k,
+            head: args.spec.head.name().into(),
+            steps,
+            seed: args.seed,
+            envs,
+            actors: args.actors,
+            steps_per_env: cfg.steps_per_env(envs),
+        },
+        ppo: cfg,
+    };
+    let env = args.env.make();
+    let policy = Policy::new(args.spec, env.graph(), env.layout(), env.action_dim())
+        .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
+    let state = LearnerState::new(&policy, env.layout(), &run_file.ppo, envs, args.seed);
+    finish_setup(dir, lock, run_file, args.env, policy, state, 0)
+}
+
+/// The run in `--run-dir`, from its newest checkpoint.
+fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
+    let dir = args
+        .run_dir
+        .clone()
+        .context("--resume needs --run-dir: the run folder to continue")?;
+    let cfg_path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&cfg_path)
+        .with_context(|| format!("cannot read {}", cfg_path.display()))?;
+    let lock = run::lock(&dir)?;
+    let mut run_file = RunFile::from_toml(&text, &cfg_path.display().to_string())?;
+    if let Some(steps) = args.steps {
+        run_file.run.steps = steps;
+    }
+    let kind = run_file.env_kind()?;
+    let env = kind.make();
+    let policy = Policy::new(run_file.spec()?, env.graph(), env.layout(), env.action_dim())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", cfg_path.display()))?;
+    let ck_path = run::latest_checkpoint(&dir)?;
+    let ck = checkpoint::load(&ck_path, &policy.layout, policy.obs_dim)?;
+    let r = &run_file.run;
+    let mut state = LearnerState::new(&policy, env.layout(), &run_file.ppo, r.envs, r.seed);
+    anyhow::ensure!(
+        ck.ret_acc.len() == r.envs,
+        "{}: holds {} envs, the run has {}",
+        ck_path.display(),
+        ck.ret_acc.len(),
+        r.envs
+    );
+    state.params = ck.params;
+    state.adam = ck.adam;
+    state.obs_stats = ck.obs_stats;
+    state.ret_stats = ck.ret_stats;
+    state.ret_acc = ck.ret_acc;
+    let rng = ck.u64s.get("rng.learner").filter(|v| v.len() == 4);
+    let rng = rng.with_context(|| format!("{}: no rng.learner state", ck_path.display()))?;
+    state.rng = Rng::from_state([rng[0], rng[1], rng[2], rng[3]]);
+    state.step = ck.meta.step;
+    state.iteration = ck.meta.iteration;
+    let start = PipelineFile::read(&dir).map_or(1, |p| p.start + 1);
+    eprintln!(
+        "resuming {} from {} (iteration {}, step {})",
+        dir.display(),
+        ck_path.display(),
+        state.iteration,
+        state.step
+    );
+    finish_setup(dir, lock, run_file, kind, policy, state, start)
+}
+
+fn finish_setup(
+    dir: PathBuf,
+    lock: run::Lock,
+    run_file: RunFile,
+    kind: EnvKind,
+    policy: Policy,
+    state: LearnerState,
+    start: u32,
+) -> anyhow::Result<Setup> {
+    let config_text = run_file.to_toml();
+    write_atomic(&dir.join("config.toml"), &config_text)?;
+    Ok(Setup {
+        cfg: run_file.ppo.clone(),
+        dir,
+        _lock: lock,
+        run_file,
+        config_text,
+        kind,
+        policy,
+        state,
+        start,
+    })
+}
+
 fn write_metrics(
     f: &mut std::fs::File,
     s: &LearnerState,
-    wall: f64,
-    sps: f64,
-    n_ep: usize,
-    ret: f64,
-    len: f64,
+    [wall, sps, n_ep, ret, len, lr]: [f64; 6],
     u: &UpdateStats,
-    lr: f64,
     times: [f64; 2],
 ) -> anyhow::Result<()> {
     writeln!(
@@ -187,86 +426,40 @@ fn write_metrics(
     Ok(())
 }
 
-fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn save(
-    path: &Path,
-    policy: &Policy,
-    s: &LearnerState,
-    run: &RunSection,
-    config: &str,
-) -> anyhow::Result<()> {
+fn ckpt_name(iteration: u64) -> String {
+    format!("ckpt-{iteration:06}.safetensors")
+}
+
+/// Writes the checkpoint of the state's iteration and returns its path.
+fn save(s: &Setup) -> anyhow::Result<PathBuf> {
+    let path = s.dir.join("checkpoints").join(ckpt_name(s.state.iteration));
+    let run = &s.run_file.run;
+    let st = &s.state;
     let ck = Checkpoint {
         meta: Meta {
             env: run.env.clone(),
             policy: run.policy.clone(),
             k: run.feature_dim,
             head: run.head.clone(),
-            step: s.step,
-            iteration: s.iteration,
+            step: st.step,
+            iteration: st.iteration,
             version: ganglion_common::VERSION.into(),
-            config: config.into(),
+            config: s.config_text.clone(),
         },
-        params: s.params.clone(),
-        obs_stats: s.obs_stats.clone(),
-        ret_stats: s.ret_stats.clone(),
-        ret_acc: s.ret_acc.clone(),
-        adam: s.adam.clone(),
-        u64s: BTreeMap::from([("rng.learner".to_string(), s.rng.state().to_vec())]),
+        params: st.params.clone(),
+        obs_stats: st.obs_stats.clone(),
+        ret_stats: st.ret_stats.clone(),
+        ret_acc: st.ret_acc.clone(),
+        adam: st.adam.clone(),
+        u64s: BTreeMap::from([("rng.learner".to_string(), st.rng.state().to_vec())]),
     };
-    checkpoint::save(path, &ck, &policy.layout).map_err(anyhow::Error::from)
-}
-
-/// A progress bar on a terminal, plain lines otherwise.
-struct Progress {
-    bar: Option<indicatif::ProgressBar>,
-    total: u64,
-}
-
-impl Progress {
-    fn new(total: u64) -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
-            let b = indicatif::ProgressBar::new(total);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:30}] it {pos}/{len} {msg} (eta {eta})",
-                )
-                .expect("valid template")
-                .progress_chars("=> "),
-            );
-            b
-        });
-        Progress { bar, total }
-    }
-
-    fn update(&self, it: u64, step: u64, sps: f64, ret: f64) {
-        let msg = format!("step {step} | {sps:.0} steps/s | return {ret:.2}");
-        match &self.bar {
-            Some(b) => {
-                b.set_position(it);
-                b.set_message(msg);
-            }
-            None => {
-                let every = (self.total / 20).max(1);
-                if it.is_multiple_of(every) || it == self.total {
-                    eprintln!("iteration {it}/{} {msg}", self.total);
-                }
-            }
-        }
-    }
-
-    fn println(&self, line: &str) {
-        match &self.bar {
-            Some(b) => b.println(line),
-            None => eprintln!("{line}"),
-        }
-    }
-
-    fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish();
-        }
-    }
+    checkpoint::save(&path, &ck, &s.policy.layout)?;
+    Ok(path)
 }

@@ -1,0 +1,250 @@
+//! The `#[repr(C)]` headers of the weights and rollout samples, and their validation.
+
+use super::{LAYOUT_VERSION, ROLLOUT_MAGIC, WEIGHTS_MAGIC};
+use crate::norm::Normaliser;
+use crate::rollout::RolloutShape;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Header of a weights sample. The payload is `n_params` parameters, then `n_norm` normaliser
+/// means, then `n_norm` inverse standard deviations.
+#[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct WeightsHeader {
+    pub magic: u64,
+    pub layout_version: u32,
+    /// Observation clip of the normaliser.
+    pub clip: f32,
+    pub run_tag: u64,
+    /// Policy version: the learner's iteration these weights start.
+    pub version: u64,
+    pub n_params: u64,
+    pub n_norm: u64,
+    /// [`checksum`] of the whole payload.
+    pub checksum: u64,
+}
+
+/// Header of a rollout sample; the payload is a rollout buffer of the shape it names.
+#[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct RolloutHeader {
+    pub magic: u64,
+    pub layout_version: u32,
+    pub actor: u32,
+    pub run_tag: u64,
+    /// The weights version this rollout was collected with.
+    pub version: u64,
+    pub incarnation: u32,
+    pub first_env: u32,
+    pub n_envs: u32,
+    pub n_steps: u32,
+    pub obs_dim: u32,
+    pub n_act: u32,
+    /// Floats in the payload.
+    pub len: u64,
+}
+
+/// Why a received sample was dropped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Reject {
+    #[error("bad magic {0:#x}")]
+    Magic(u64),
+    #[error("layout version {0}, expected {LAYOUT_VERSION}")]
+    Layout(u32),
+    #[error("from another run (tag {0:#x})")]
+    Run(u64),
+    #[error("shape {got:?}, expected {expected:?}")]
+    Shape {
+        got: (u64, u64, u64, u64, u64, u64),
+        expected: (u64, u64, u64, u64, u64, u64),
+    },
+    #[error("payload holds {got} floats, header says {header}")]
+    Length { got: usize, header: u64 },
+    #[error("version {got}, expected {expected}")]
+    Version { got: u64, expected: u64 },
+    #[error("actor {0} is not a slot of this run")]
+    Actor(u32),
+    #[error("stale incarnation {got} (slot is at {current})")]
+    Incarnation { got: u32, current: u32 },
+    #[error("duplicate rollout for version {0}")]
+    Duplicate(u64),
+    #[error("non-finite value at float {0}")]
+    NonFinite(usize),
+    #[error("checksum mismatch")]
+    Checksum,
+}
+
+/// A fast 4-lane multiply-xor hash of `a` then `b` as u32 words. Not cryptographic: it catches
+/// torn or corrupted payloads.
+pub fn checksum(a: &[f32], b: &[u32]) -> u64 {
+    const P: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut lanes = [1u64, 2, 3, 4];
+    let words = a.iter().map(|x| x.to_bits()).chain(b.iter().copied());
+    for (i, w) in words.enumerate() {
+        let l = &mut lanes[i & 3];
+        *l = (*l ^ w as u64).wrapping_mul(P).rotate_left(29);
+    }
+    lanes
+        .iter()
+        .fold(0xCBF2_9CE4_8422_2325, |h, l| (h ^ l).wrapping_mul(P))
+}
+
+impl WeightsHeader {
+    /// Writes `params` and `norm` into `payload` and returns the matching header.
+    pub fn fill(
+        run_tag: u64,
+        version: u64,
+        params: &[f32],
+        norm: &Normaliser,
+        payload: &mut [f32],
+    ) -> Self {
+        let (p, d) = (params.len(), norm.mean.len());
+        payload[..p].copy_from_slice(params);
+        payload[p..p + d].copy_from_slice(&norm.mean);
+        payload[p + d..p + 2 * d].copy_from_slice(&norm.inv_std);
+        WeightsHeader {
+            magic: WEIGHTS_MAGIC,
+            layout_version: LAYOUT_VERSION,
+            clip: norm.clip,
+            run_tag,
+            version,
+            n_params: p as u64,
+            n_norm: d as u64,
+            checksum: checksum(&payload[..p + 2 * d], &[]),
+        }
+    }
+
+    pub fn payload_len(n_params: usize, n_norm: usize) -> usize {
+        n_params + 2 * n_norm
+    }
+
+    /// Checks a received weights sample; on success returns (params, normaliser).
+    pub fn open<'a>(
+        &self,
+        run_tag: u64,
+        n_params: usize,
+        n_norm: usize,
+        payload: &'a [f32],
+    ) -> Result<(&'a [f32], Normaliser), Reject> {
+        self.check_common(run_tag)?;
+        let want = (n_params as u64, n_norm as u64, 0, 0, 0, 0);
+        let got = (self.n_params, self.n_norm, 0, 0, 0, 0);
+        if got != want {
+            return Err(Reject::Shape {
+                got,
+                expected: want,
+            });
+        }
+        let len = Self::payload_len(n_params, n_norm);
+        if payload.len() != len {
+            return Err(Reject::Length {
+                got: payload.len(),
+                header: len as u64,
+            });
+        }
+        if checksum(payload, &[]) != self.checksum {
+            return Err(Reject::Checksum);
+        }
+        let norm = Normaliser {
+            mean: payload[n_params..n_params + n_norm].to_vec(),
+            inv_std: payload[n_params + n_norm..].to_vec(),
+            clip: self.clip,
+        };
+        Ok((&payload[..n_params], norm))
+    }
+
+    fn check_common(&self, run_tag: u64) -> Result<(), Reject> {
+        if self.magic != WEIGHTS_MAGIC {
+            return Err(Reject::Magic(self.magic));
+        }
+        if self.layout_version != LAYOUT_VERSION {
+            return Err(Reject::Layout(self.layout_version));
+        }
+        if self.run_tag != run_tag {
+            return Err(Reject::Run(self.run_tag));
+        }
+        Ok(())
+    }
+}
+
+impl RolloutHeader {
+    pub fn new(run_tag: u64, actor: u32, incarnation: u32, version: u64, first_env: usize, shape: RolloutShape) -> Self {
+        RolloutHeader {
+            magic: ROLLOUT_MAGIC,
+            layout_version: LAYOUT_VERSION,
+            actor,
+            run_tag,
+            version,
+            incarnation,
+            first_env: first_env as u32,
+            n_envs: shape.n_envs as u32,
+            n_steps: shape.n_steps as u32,
+            obs_dim: shape.obs_dim as u32,
+            n_act: shape.n_act as u32,
+            len: shape.len() as u64,
+        }
+    }
+
+    pub fn shape(&self) -> RolloutShape {
+        RolloutShape {
+            n_envs: self.n_envs as usize,
+            n_steps: self.n_steps as usize,
+            obs_dim: self.obs_dim as usize,
+            n_act: self.n_act as usize,
+        }
+    }
+
+    /// Checks everything but the actor slot's bookkeeping: magic, layout, run, that the shape
+    /// is `expected` starting at env `first_env`, the payload length, version and finiteness.
+    pub fn check(
+        &self,
+        run_tag: u64,
+        version: u64,
+        first_env: usize,
+        expected: RolloutShape,
+        payload: &[f32],
+    ) -> Result<(), Reject> {
+        if self.magic != ROLLOUT_MAGIC {
+            return Err(Reject::Magic(self.magic));
+        }
+        if self.layout_version != LAYOUT_VERSION {
+            return Err(Reject::Layout(self.layout_version));
+        }
+        if self.run_tag != run_tag {
+            return Err(Reject::Run(self.run_tag));
+        }
+        let tuple = |f: u64, s: RolloutShape| {
+            (f, s.n_envs as u64, s.n_steps as u64, s.obs_dim as u64, s.n_act as u64, s.len() as u64)
+        };
+        let got = (
+            self.first_env as u64,
+            self.n_envs as u64,
+            self.n_steps as u64,
+            self.obs_dim as u64,
+            self.n_act as u64,
+            self.len,
+        );
+        let want = tuple(first_env as u64, expected);
+        if got != want {
+            return Err(Reject::Shape {
+                got,
+                expected: want,
+            });
+        }
+        if payload.len() as u64 != self.len {
+            return Err(Reject::Length {
+                got: payload.len(),
+                header: self.len,
+            });
+        }
+        if self.version != version {
+            return Err(Reject::Version {
+                got: self.version,
+                expected: version,
+            });
+        }
+        if let Some(i) = payload.iter().position(|x| !x.is_finite()) {
+            return Err(Reject::NonFinite(i));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,204 @@
+//! The wire between the learner and its actors: iceoryx2 service names, QoS, headers and the
+//! checks every received sample goes through. Both sides build their services here, so their
+//! QoS can never disagree.
+//!
+//! Services of one run, all named `ganglion/<run id>/…`:
+//! - `weights` (pub/sub `[f32]` + [`WeightsHeader`]): the learner's flat parameters followed by
+//!   the normaliser's mean and inverse std. History 1, safe overflow on: the newest weights only.
+//! - `rollouts` (pub/sub `[f32]` + [`RolloutHeader`]): one publisher per actor, safe overflow
+//!   off, so no rollout is ever overwritten unread.
+//! - `to-actors` (event): [`EV_WEIGHTS`], [`EV_HEARTBEAT`], [`EV_STOP`].
+//! - `to-learner` (event): [`EV_ROLLOUT`]; a dead actor's notifier raises [`EV_ACTOR_DEAD`].
+
+mod header;
+
+pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
+
+use iceoryx2::port::event_id::EventId;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::time::Duration;
+
+/// Bumped whenever a header or payload layout changes.
+pub const LAYOUT_VERSION: u32 = 1;
+pub const WEIGHTS_MAGIC: u64 = u64::from_le_bytes(*b"GNGLWGT1");
+pub const ROLLOUT_MAGIC: u64 = u64::from_le_bytes(*b"GNGLROL1");
+
+pub const EV_WEIGHTS: EventId = EventId::new(1);
+pub const EV_HEARTBEAT: EventId = EventId::new(2);
+pub const EV_STOP: EventId = EventId::new(3);
+pub const EV_ROLLOUT: EventId = EventId::new(4);
+pub const EV_ACTOR_DEAD: EventId = EventId::new(5);
+const EVENT_ID_MAX: usize = 7;
+
+/// How often the learner beats and refreshes late subscribers.
+pub const TICK: Duration = Duration::from_millis(100);
+/// An actor that hears nothing from its learner for this long exits.
+pub const LEARNER_SILENCE: Duration = Duration::from_secs(2);
+/// A rollout send blocked this long by a full learner buffer is given up.
+pub const BACKPRESSURE_TIMEOUT: Duration = Duration::from_secs(2);
+
+pub type Ipc = ipc::Service;
+pub type WeightsService = publish_subscribe::PortFactory<Ipc, [f32], WeightsHeader>;
+pub type RolloutService = publish_subscribe::PortFactory<Ipc, [f32], RolloutHeader>;
+pub type EventService = event::PortFactory<Ipc>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum WireError {
+    #[error("iceoryx2: {what}: {detail}")]
+    Iox { what: String, detail: String },
+}
+
+fn iox<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> WireError + '_ {
+    move |e| WireError::Iox {
+        what: what.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 config: defaults, with the file prefix from `GANGLION_IOX_PREFIX` (default
+/// `ganglion_`), so tests and parallel users get their own domain.
+pub fn config() -> Result<Config, WireError> {
+    let mut cfg = Config::default();
+    let prefix = std::env::var("GANGLION_IOX_PREFIX").unwrap_or_else(|_| "ganglion_".into());
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(iox("GANGLION_IOX_PREFIX"))?;
+    Ok(cfg)
+}
+
+/// A node named `name` under our config. Signals are ours, not iceoryx2's.
+pub fn node(name: &str) -> Result<Node<Ipc>, WireError> {
+    set_log_level(LogLevel::Error);
+    let cfg = config()?;
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(iox("node name"))?)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(iox("create node"))
+}
+
+/// The learner's node name for `run`; actors watch it for liveness.
+pub fn learner_node_name(run: &str) -> String {
+    format!("ganglion-learner-{run}")
+}
+
+fn name(run: &str, what: &str) -> Result<ServiceName, WireError> {
+    ServiceName::new(&format!("ganglion/{run}/{what}")).map_err(iox("service name"))
+}
+
+/// Ports an actor slot may hold at once: its live actor plus a dead one not yet cleaned up.
+fn ports(slots: usize) -> usize {
+    2 * slots + 2
+}
+
+pub fn weights(node: &Node<Ipc>, run: &str, slots: usize) -> Result<WeightsService, WireError> {
+    node.service_builder(&name(run, "weights")?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<WeightsHeader>()
+        .max_publishers(1)
+        .max_subscribers(ports(slots))
+        .max_nodes(ports(slots) + 2)
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(iox("weights service"))
+}
+
+pub fn rollouts(node: &Node<Ipc>, run: &str, slots: usize) -> Result<RolloutService, WireError> {
+    node.service_builder(&name(run, "rollouts")?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<RolloutHeader>()
+        .max_publishers(ports(slots) + 1)
+        .max_subscribers(1)
+        .max_nodes(ports(slots) + 3)
+        .history_size(0)
+        .subscriber_max_buffer_size(ports(slots))
+        .subscriber_max_borrowed_samples(ports(slots))
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(iox("rollout service"))
+}
+
+fn events(
+    node: &Node<Ipc>,
+    run: &str,
+    what: &str,
+    slots: usize,
+) -> Result<EventService, WireError> {
+    node.service_builder(&name(run, what)?)
+        .event()
+        .max_notifiers(ports(slots) + 1)
+        .max_listeners(ports(slots) + 1)
+        .max_nodes(ports(slots) + 3)
+        .event_id_max_value(EVENT_ID_MAX)
+        .notifier_dead_event(EV_ACTOR_DEAD)
+        .open_or_create()
+        .map_err(iox(what))
+}
+
+pub fn to_actors(node: &Node<Ipc>, run: &str, slots: usize) -> Result<EventService, WireError> {
+    events(node, run, "to-actors", slots)
+}
+
+pub fn to_learner(node: &Node<Ipc>, run: &str, slots: usize) -> Result<EventService, WireError> {
+    events(node, run, "to-learner", slots)
+}
+
+/// Removes what dead ganglion nodes (of any run, under our prefix) left in shared memory.
+/// Returns how many dead nodes were cleaned.
+pub fn clean_stale() -> Result<usize, WireError> {
+    let cfg = config()?;
+    let mut dead = Vec::new();
+    Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(iox("list nodes"))?;
+    let n = dead.len();
+    for view in dead {
+        let _ = view.try_remove_stale_resources();
+    }
+    Ok(n)
+}
+
+/// Whether a live node called `name` exists (dead-node detection of the learner by actors).
+pub fn node_alive(name: &str) -> Result<bool, WireError> {
+    let cfg = config()?;
+    let mut alive = false;
+    Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Alive(view) = &state {
+            use iceoryx2::node::NodeView;
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(iox("list nodes"))?;
+    Ok(alive)
+}
+
+/// A run id: 16 hex digits from the clock and the process id, unique per learner start.
+pub fn new_run_id() -> String {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    let h = crate::rng::derive_seed(t, &[std::process::id() as u64]);
+    format!("{h:016x}")
+}
+
+/// The run tag carried in headers: a hash of the run id.
+pub fn run_tag(run: &str) -> u64 {
+    let words: Vec<u32> = run.bytes().map(u32::from).collect();
+    checksum(&[], &words)
+}

@@ -1,0 +1,293 @@
+//! The learner's side of the actor pipeline: publish weights version v, take exactly one valid
+//! rollout of v per actor slot, and assemble them in global env order.
+//!
+//! Every received sample is checked ([`RolloutHeader::check`] plus the slot's bookkeeping); a
+//! sample that fails is dropped, counted and logged, and never enters a batch.
+
+use crate::supervisor::{self, Event, Launch, Supervisor};
+use ganglion_common::norm::Normaliser;
+use ganglion_common::rollout::{Rollout, RolloutShape};
+use ganglion_common::signals;
+use ganglion_common::wire::{self, Reject, RolloutHeader, WeightsHeader};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::ops::Range;
+use std::path::PathBuf;
+
+/// Why collection stopped without a batch.
+#[derive(Debug, thiserror::Error)]
+pub enum Halt {
+    #[error("interrupted")]
+    Interrupted,
+    #[error(transparent)]
+    Failed(#[from] anyhow::Error),
+}
+
+/// A batch and the env ranges whose actor restarted since the last batch.
+pub struct Batch {
+    pub rollout: Rollout,
+    pub restarted: Vec<Range<usize>>,
+}
+
+pub struct PipelineArgs {
+    pub run_dir: PathBuf,
+    pub run_id: String,
+    pub slots: usize,
+    pub envs_per_actor: usize,
+    pub spawn: bool,
+    pub first_incarnation: u32,
+}
+
+pub struct Pipeline {
+    ports: Ports,
+    book: Book,
+}
+
+/// The learner's iceoryx2 ports; dropped before their node.
+struct Ports {
+    weights: Publisher<wire::Ipc, [f32], WeightsHeader>,
+    rollouts: Subscriber<wire::Ipc, [f32], RolloutHeader>,
+    wake: Listener<wire::Ipc>,
+    notifier: Notifier<wire::Ipc>,
+    waitset: WaitSet<wire::Ipc>,
+    _node: Node<wire::Ipc>,
+    n_weights: usize,
+}
+
+/// Per-slot bookkeeping and the actor processes.
+struct Book {
+    supervisor: Supervisor,
+    tag: u64,
+    slots: usize,
+    envs_per_actor: usize,
+    /// Incarnation the learner expects per slot, and the one whose rollout it used last.
+    current: Vec<u32>,
+    used: Vec<Option<u32>>,
+    live: Vec<bool>,
+    dropped: u64,
+    respawns: u64,
+}
+
+impl Pipeline {
+    pub fn start(a: PipelineArgs, n_params: usize, obs_dim: usize) -> anyhow::Result<Self> {
+        let cleaned = wire::clean_stale()?;
+        if cleaned > 0 {
+            eprintln!("cleaned shared memory of {cleaned} dead iceoryx2 node(s) from an earlier run");
+        }
+        let run = &a.run_id;
+        let node = wire::node(&wire::learner_node_name(run))?;
+        let n_weights = WeightsHeader::payload_len(n_params, obs_dim);
+        let weights = wire::weights(&node, run, a.slots)?
+            .publisher_builder()
+            .initial_max_slice_len(n_weights)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| anyhow::anyhow!("weights publisher: {e:?}"))?;
+        let rollouts = wire::rollouts(&node, run, a.slots)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("rollout subscriber: {e:?}"))?;
+        let wake = wire::to_learner(&node, run, a.slots)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("event listener: {e:?}"))?;
+        let notifier = wire::to_actors(&node, run, a.slots)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<wire::Ipc>()
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let supervisor = Supervisor::start(Launch {
+            bin: if a.spawn { supervisor::actor_bin()? } else { PathBuf::new() },
+            run_dir: a.run_dir.clone(),
+            run_id: a.run_id.clone(),
+            slots: a.slots,
+            spawn: a.spawn,
+            first_incarnation: a.first_incarnation,
+        })?;
+        Ok(Pipeline {
+            ports: Ports {
+                weights,
+                rollouts,
+                wake,
+                notifier,
+                waitset,
+                _node: node,
+                n_weights,
+            },
+            book: Book {
+                supervisor,
+                tag: wire::run_tag(run),
+                slots: a.slots,
+                envs_per_actor: a.envs_per_actor,
+                current: vec![a.first_incarnation; a.slots],
+                used: vec![None; a.slots],
+                live: vec![false; a.slots],
+                dropped: 0,
+                respawns: 0,
+            },
+        })
+    }
+
+    /// Live actors, for the progress bar.
+    pub fn live(&self) -> usize {
+        self.book.live.iter().filter(|x| **x).count()
+    }
+
+    /// Samples dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.book.dropped
+    }
+
+    /// Actors respawned so far.
+    pub fn respawns(&self) -> u64 {
+        self.book.respawns
+    }
+
+    /// Publishes weights `version` and waits for one valid rollout of it from every slot.
+    /// `log` receives one line per respawn and dropped sample.
+    pub fn collect(
+        &mut self,
+        version: u64,
+        params: &[f32],
+        norm: &Normaliser,
+        shape: RolloutShape,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<Batch, Halt> {
+        let (ports, book) = (&self.ports, &mut self.book);
+        ports.publish(book.tag, version, params, norm)?;
+        let per_actor = shape.with_envs(book.envs_per_actor);
+        let mut batch = Batch {
+            rollout: Rollout::zeros(shape),
+            restarted: Vec::new(),
+        };
+        let mut got = vec![false; book.slots];
+        let _guard = ports
+            .waitset
+            .attach_notification(&ports.wake)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let _tick = ports
+            .waitset
+            .attach_interval(wire::TICK)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        while got.iter().any(|g| !g) {
+            let _ = ports.waitset.wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                wire::TICK,
+            );
+            let _ = ports.wake.try_wait(|_| {});
+            if signals::stop_requested() {
+                return Err(Halt::Interrupted);
+            }
+            // Late and respawned subscribers get the current weights from the history.
+            let _ = ports.weights.update_connections();
+            book.supervision(log)?;
+            while let Some(s) = ports
+                .rollouts
+                .receive()
+                .map_err(|e| anyhow::anyhow!("rollout receive: {e:?}"))?
+            {
+                let h = *s.user_header();
+                match book.accept(&h, version, per_actor, s.payload(), &got) {
+                    Ok(slot) => {
+                        let first = slot * book.envs_per_actor;
+                        batch.rollout.place(first, per_actor, s.payload());
+                        if book.used[slot] != Some(h.incarnation) {
+                            if book.used[slot].is_some() {
+                                batch.restarted.push(first..first + book.envs_per_actor);
+                            }
+                            book.used[slot] = Some(h.incarnation);
+                        }
+                        got[slot] = true;
+                    }
+                    Err(why) => {
+                        book.dropped += 1;
+                        log(&format!(
+                            "dropped a rollout (actor {}, version {}): {why}",
+                            h.actor, h.version
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(batch)
+    }
+
+    /// Stops the actors and releases the services.
+    pub fn shutdown(&mut self) {
+        self.book.supervisor.shutdown();
+    }
+}
+
+impl Ports {
+    fn publish(&self, tag: u64, version: u64, params: &[f32], norm: &Normaliser) -> anyhow::Result<()> {
+        let mut s = self
+            .weights
+            .loan_slice(self.n_weights)
+            .map_err(|e| anyhow::anyhow!("weights loan: {e:?}"))?;
+        let h = WeightsHeader::fill(tag, version, params, norm, s.payload_mut());
+        *s.user_header_mut() = h;
+        s.send().map_err(|e| anyhow::anyhow!("weights send: {e:?}"))?;
+        let _ = self.notifier.notify_with_custom_event_id(wire::EV_WEIGHTS);
+        Ok(())
+    }
+}
+
+impl Book {
+    /// The slot of a valid rollout of `version`, or why it is dropped.
+    fn accept(
+        &mut self,
+        h: &RolloutHeader,
+        version: u64,
+        shape: RolloutShape,
+        payload: &[f32],
+        got: &[bool],
+    ) -> Result<usize, Reject> {
+        let slot = h.actor as usize;
+        if slot >= self.slots {
+            return Err(Reject::Actor(h.actor));
+        }
+        h.check(self.tag, version, slot * self.envs_per_actor, shape, payload)?;
+        if h.incarnation < self.current[slot] {
+            return Err(Reject::Incarnation {
+                got: h.incarnation,
+                current: self.current[slot],
+            });
+        }
+        if got[slot] {
+            return Err(Reject::Duplicate(version));
+        }
+        // A newer incarnation than we spawned: an actor started by hand took the slot.
+        self.current[slot] = h.incarnation;
+        self.live[slot] = true;
+        Ok(slot)
+    }
+
+    fn supervision(&mut self, log: &mut dyn FnMut(&str)) -> anyhow::Result<()> {
+        while let Ok(ev) = self.supervisor.events.try_recv() {
+            match ev {
+                Event::Spawned { slot, incarnation, pid } => {
+                    if incarnation > self.current[slot] {
+                        self.respawns += 1;
+                        log(&format!("respawned actor {slot} as incarnation {incarnation} (pid {pid})"));
+                    }
+                    self.current[slot] = incarnation;
+                    self.live[slot] = true;
+                }
+                Event::Died { slot, status } => {
+                    self.live[slot] = false;
+                    log(&format!("actor {slot} died ({status})"));
+                }
+                Event::Failed(why) => anyhow::bail!(why),
+            }
+        }
+        Ok(())
+    }
+
+}

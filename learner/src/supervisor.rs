@@ -1,0 +1,239 @@
+//! The actor processes of a run: spawning, heartbeat, noticing deaths and respawning.
+//!
+//! One thread owns the children. Every [`POLL`] it reaps exited children and respawns them in
+//! the same slot with the next incarnation, and every [`wire::TICK`] it sends a heartbeat on
+//! `to-actors`. The main thread hears about spawns and deaths through a channel. The thread
+//! that spawns the children outlives them, since `PR_SET_PDEATHSIG` fires when the parent
+//! *thread* exits.
+
+use anyhow::Context;
+use crossbeam::channel::{Receiver, Sender, unbounded};
+use ganglion_common::wire;
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+const POLL: Duration = Duration::from_millis(20);
+/// A slot whose actor dies this soon after starting, this many times in a row, fails the run.
+const QUICK_DEATH: Duration = Duration::from_secs(2);
+const QUICK_DEATHS: u32 = 3;
+/// How long actors get to exit after the stop event before they are killed.
+const STOP_GRACE: Duration = Duration::from_secs(3);
+
+pub enum Event {
+    Spawned { slot: usize, incarnation: u32, pid: u32 },
+    Died { slot: usize, status: String },
+    Failed(String),
+}
+
+pub struct Supervisor {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+    pub events: Receiver<Event>,
+}
+
+/// What the supervisor needs to start actors.
+pub struct Launch {
+    pub bin: PathBuf,
+    pub run_dir: PathBuf,
+    pub run_id: String,
+    pub slots: usize,
+    /// Whether to start actors at all (`--spawn none` does not).
+    pub spawn: bool,
+    /// First incarnation of each slot at this learner start.
+    pub first_incarnation: u32,
+}
+
+/// The actor binary: `GANGLION_ACTOR_BIN`, else `ganglion-actor` beside this executable.
+pub fn actor_bin() -> anyhow::Result<PathBuf> {
+    if let Some(p) = std::env::var_os("GANGLION_ACTOR_BIN") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().context("cannot locate the learner executable")?;
+    let bin = exe.with_file_name("ganglion-actor");
+    anyhow::ensure!(
+        bin.exists(),
+        "no actor binary at {} (build the workspace, or set GANGLION_ACTOR_BIN)",
+        bin.display()
+    );
+    Ok(bin)
+}
+
+impl Supervisor {
+    pub fn start(launch: Launch) -> anyhow::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = unbounded();
+        let (ready_tx, ready_rx) = unbounded();
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("supervisor".into())
+            .spawn(move || supervise(launch, flag, tx, ready_tx))
+            .context("cannot start the supervisor thread")?;
+        // The thread's node and notifier must exist before actors look for them.
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => anyhow::bail!(e),
+            Err(_) => anyhow::bail!("the supervisor thread died while starting"),
+        }
+        Ok(Supervisor {
+            stop,
+            thread: Some(thread),
+            events: rx,
+        })
+    }
+
+    /// Stops every actor (stop event, then SIGKILL after a grace period) and joins the thread.
+    pub fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+struct Slot {
+    child: Option<Child>,
+    incarnation: u32,
+    started: Instant,
+    quick_deaths: u32,
+}
+
+fn spawn(l: &Launch, slot: usize, incarnation: u32) -> std::io::Result<Child> {
+    Command::new(&l.bin)
+        .arg("--run-dir")
+        .arg(&l.run_dir)
+        .arg("--actor-id")
+        .arg(slot.to_string())
+        .arg("--incarnation")
+        .arg(incarnation.to_string())
+        .env("GANGLION_PARENT_PID", std::process::id().to_string())
+        // Its own process group: the terminal's Ctrl-C reaches the learner alone.
+        .process_group(0)
+        .spawn()
+}
+
+fn describe(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (_, Some(s)) => format!("signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+fn supervise(l: Launch, stop: Arc<AtomicBool>, tx: Sender<Event>, ready: Sender<Result<(), String>>) {
+    let setup = || -> anyhow::Result<_> {
+        let node = wire::node(&format!("ganglion-supervisor-{}", l.run_id))?;
+        let notifier = wire::to_actors(&node, &l.run_id, l.slots)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("heartbeat notifier: {e:?}"))?;
+        Ok((node, notifier))
+    };
+    let (node, notifier) = match setup() {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = ready.send(Err(format!("{e:#}")));
+            return;
+        }
+    };
+    let _ = ready.send(Ok(()));
+    let mut slots: Vec<Slot> = (0..l.slots)
+        .map(|_| Slot {
+            child: None,
+            incarnation: l.first_incarnation,
+            started: Instant::now(),
+            quick_deaths: 0,
+        })
+        .collect();
+    if l.spawn {
+        for (i, s) in slots.iter_mut().enumerate() {
+            if !start(&l, i, s, &tx) {
+                return;
+            }
+        }
+    }
+    let mut last_beat = Instant::now() - wire::TICK;
+    while !stop.load(Ordering::SeqCst) {
+        if last_beat.elapsed() >= wire::TICK {
+            let _ = notifier.notify_with_custom_event_id(wire::EV_HEARTBEAT);
+            last_beat = Instant::now();
+        }
+        for (i, s) in slots.iter_mut().enumerate() {
+            let Some(status) = s.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) else {
+                continue;
+            };
+            s.child = None;
+            let _ = tx.send(Event::Died { slot: i, status: describe(status) });
+            // Dead-node detection: release what the dead actor held in shared memory.
+            let _ = node.try_cleanup_dead_nodes();
+            s.quick_deaths = if s.started.elapsed() < QUICK_DEATH { s.quick_deaths + 1 } else { 0 };
+            if s.quick_deaths >= QUICK_DEATHS {
+                let _ = tx.send(Event::Failed(format!(
+                    "actor {i} died {QUICK_DEATHS} times within {} s of starting (last: {})",
+                    QUICK_DEATH.as_secs(),
+                    describe(status)
+                )));
+                stop_all(&mut slots, &notifier);
+                return;
+            }
+            s.incarnation += 1;
+            if !start(&l, i, s, &tx) {
+                stop_all(&mut slots, &notifier);
+                return;
+            }
+        }
+        std::thread::sleep(POLL);
+    }
+    stop_all(&mut slots, &notifier);
+    let _ = node.try_cleanup_dead_nodes();
+}
+
+fn start(l: &Launch, i: usize, s: &mut Slot, tx: &Sender<Event>) -> bool {
+    match spawn(l, i, s.incarnation) {
+        Ok(child) => {
+            let _ = tx.send(Event::Spawned { slot: i, incarnation: s.incarnation, pid: child.id() });
+            s.child = Some(child);
+            s.started = Instant::now();
+            true
+        }
+        Err(e) => {
+            let _ = tx.send(Event::Failed(format!("cannot start {}: {e}", l.bin.display())));
+            false
+        }
+    }
+}
+
+/// The stop event, then up to [`STOP_GRACE`] for the actors to exit, then SIGKILL.
+fn stop_all(slots: &mut [Slot], notifier: &iceoryx2::port::notifier::Notifier<wire::Ipc>) {
+    let _ = notifier.notify_with_custom_event_id(wire::EV_STOP);
+    let t0 = Instant::now();
+    loop {
+        let mut alive = 0;
+        for c in slots.iter_mut().filter_map(|s| s.child.as_mut()) {
+            alive += usize::from(c.try_wait().ok().flatten().is_none());
+        }
+        if alive == 0 {
+            return;
+        }
+        if t0.elapsed() > STOP_GRACE {
+            for c in slots.iter_mut().filter_map(|s| s.child.as_mut()) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+            return;
+        }
+        let _ = notifier.notify_with_custom_event_id(wire::EV_STOP);
+        std::thread::sleep(POLL);
+    }
+}
