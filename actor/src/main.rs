@@ -60,7 +60,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         .ok()
         .and_then(|v| v.parse().ok())
     {
-        anyhow::ensure!(signals::die_with_parent(ppid), "the learner exited before this actor started");
+        anyhow::ensure!(
+            signals::die_with_parent(ppid),
+            "the learner exited before this actor started"
+        );
     }
     let run = RunSection::read(&cli.run_dir)?;
     let pipe = PipelineFile::read(&cli.run_dir)?;
@@ -174,9 +177,13 @@ impl Actor {
                 return Ok(());
             }
             if last_heard.elapsed() > wire::LEARNER_SILENCE
-                && (!wire::node_alive(&learner)? || last_heard.elapsed() > 3 * wire::LEARNER_SILENCE)
+                && (!wire::node_alive(&learner)?
+                    || last_heard.elapsed() > 3 * wire::LEARNER_SILENCE)
             {
-                anyhow::bail!("the learner is gone (no heartbeat for {:.1} s)", last_heard.elapsed().as_secs_f64());
+                anyhow::bail!(
+                    "the learner is gone (no heartbeat for {:.1} s)",
+                    last_heard.elapsed().as_secs_f64()
+                );
             }
             let mut newest = None;
             while let Some(s) = weights
@@ -193,7 +200,10 @@ impl Actor {
             let (params, norm) = match h.open(tag, n_params, n_norm, sample.payload()) {
                 Ok(x) => x,
                 Err(e) => {
-                    eprintln!("ganglion-actor {}: dropped weights version {}: {e}", self.slot, h.version);
+                    eprintln!(
+                        "ganglion-actor {}: dropped weights version {}: {e}",
+                        self.slot, h.version
+                    );
                     continue;
                 }
             };
@@ -203,11 +213,23 @@ impl Actor {
             let view = RolloutMut::new(shape, out.payload_mut());
             self.group.collect_into(&self.policy, params, &norm, view);
             drop(sample);
-            *out.user_header_mut() = RolloutHeader::new(tag, self.slot, self.incarnation, h.version, self.first_env, shape);
-            let reached = out.send().map_err(|e| anyhow::anyhow!("rollout send: {e:?}"))?;
+            *out.user_header_mut() = RolloutHeader::new(
+                tag,
+                self.slot,
+                self.incarnation,
+                h.version,
+                self.first_env,
+                shape,
+            );
+            let reached = out
+                .send()
+                .map_err(|e| anyhow::anyhow!("rollout send: {e:?}"))?;
             let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
             if reached == 0 {
-                eprintln!("ganglion-actor {}: rollout for version {} reached no learner", self.slot, h.version);
+                eprintln!(
+                    "ganglion-actor {}: rollout for version {} reached no learner",
+                    self.slot, h.version
+                );
             }
             done_version = Some(h.version);
         }

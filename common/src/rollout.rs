@@ -84,7 +84,10 @@ impl RolloutShape {
 
     /// Total floats of the flat buffer.
     pub fn len(&self) -> usize {
-        SECTIONS.iter().map(|s| self.n_envs * self.per_env(*s)).sum()
+        SECTIONS
+            .iter()
+            .map(|s| self.n_envs * self.per_env(*s))
+            .sum()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -221,7 +224,10 @@ impl<'a> RolloutMut<'a> {
     }
 
     fn part(&mut self, s: Section) -> &mut [f32] {
-        let i = SECTIONS.iter().position(|x| *x == s).expect("known section");
+        let i = SECTIONS
+            .iter()
+            .position(|x| *x == s)
+            .expect("known section");
         self.parts[i]
     }
 
@@ -341,8 +347,8 @@ impl EnvGroup {
                     .step(act)
                     .expect("sampled actions are finite and sized");
                 out.at(Section::Rewards, e, t, 1)[0] = step.reward;
-                let flags = (step.terminated as u32) * FLAG_TERMINATED
-                    | (step.truncated as u32) * FLAG_TRUNCATED;
+                let flags = ((step.terminated as u32) * FLAG_TERMINATED)
+                    | ((step.truncated as u32) * FLAG_TRUNCATED);
                 out.at(Section::Flags, e, t, 1)[0] = flags as f32;
                 let fin = out.at(Section::FinalObs, e, t, d);
                 if step.truncated {

@@ -3,7 +3,7 @@
 use ganglion_common::env::EnvKind;
 use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
-use ganglion_common::rollout::{collect_all, split_groups};
+use ganglion_common::rollout::{Rollout, collect_all, split_groups};
 
 #[test]
 fn any_split_of_the_envs_collects_the_same_bits() {
@@ -29,22 +29,22 @@ fn any_split_of_the_envs_collects_the_same_bits() {
             let (a, b) = collect(parts);
             for (x, y) in [(&one_a, &a), (&one_b, &b)] {
                 let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(&x.obs),
-                    bits(&y.obs),
-                    "{kind}: {parts} groups: observations differ"
+                assert_eq!(x.shape, y.shape);
+                assert!(
+                    bits(&x.data) == bits(&y.data),
+                    "{kind}: {parts} groups: the rollouts differ"
                 );
-                assert_eq!(
-                    bits(&x.actions),
-                    bits(&y.actions),
-                    "{kind}: {parts} groups: actions differ"
-                );
-                assert_eq!(bits(&x.logp), bits(&y.logp));
-                assert_eq!(bits(&x.rewards), bits(&y.rewards));
-                assert_eq!(x.terminated, y.terminated);
-                assert_eq!(x.truncated, y.truncated);
-                assert_eq!(bits(&x.next_obs), bits(&y.next_obs));
             }
+            // Rollouts of the groups collected apart and placed side by side: the same bits.
+            let mut groups = split_groups(kind, 5, 6, parts);
+            let mut placed = Rollout::zeros(one_a.shape);
+            let mut first = 0;
+            for g in &mut groups {
+                let part = g.collect(&policy, &params, &norm, 40);
+                placed.place(first, part.shape, &part.data);
+                first += part.shape.n_envs;
+            }
+            assert!(placed.data == one_a.data, "{kind}: placed parts differ");
         }
     }
 }

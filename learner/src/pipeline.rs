@@ -76,7 +76,9 @@ impl Pipeline {
     pub fn start(a: PipelineArgs, n_params: usize, obs_dim: usize) -> anyhow::Result<Self> {
         let cleaned = wire::clean_stale()?;
         if cleaned > 0 {
-            eprintln!("cleaned shared memory of {cleaned} dead iceoryx2 node(s) from an earlier run");
+            eprintln!(
+                "cleaned shared memory of {cleaned} dead iceoryx2 node(s) from an earlier run"
+            );
         }
         let run = &a.run_id;
         let node = wire::node(&wire::learner_node_name(run))?;
@@ -104,7 +106,11 @@ impl Pipeline {
             .create::<wire::Ipc>()
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
         let supervisor = Supervisor::start(Launch {
-            bin: if a.spawn { supervisor::actor_bin()? } else { PathBuf::new() },
+            bin: if a.spawn {
+                supervisor::actor_bin()?
+            } else {
+                PathBuf::new()
+            },
             run_dir: a.run_dir.clone(),
             run_id: a.run_id.clone(),
             slots: a.slots,
@@ -177,10 +183,9 @@ impl Pipeline {
             .attach_interval(wire::TICK)
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
         while got.iter().any(|g| !g) {
-            let _ = ports.waitset.wait_and_process_once_with_timeout(
-                |_| CallbackProgression::Continue,
-                wire::TICK,
-            );
+            let _ = ports
+                .waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wire::TICK);
             let _ = ports.wake.try_wait(|_| {});
             if signals::stop_requested() {
                 return Err(Halt::Interrupted);
@@ -226,14 +231,21 @@ impl Pipeline {
 }
 
 impl Ports {
-    fn publish(&self, tag: u64, version: u64, params: &[f32], norm: &Normaliser) -> anyhow::Result<()> {
+    fn publish(
+        &self,
+        tag: u64,
+        version: u64,
+        params: &[f32],
+        norm: &Normaliser,
+    ) -> anyhow::Result<()> {
         let mut s = self
             .weights
             .loan_slice(self.n_weights)
             .map_err(|e| anyhow::anyhow!("weights loan: {e:?}"))?;
         let h = WeightsHeader::fill(tag, version, params, norm, s.payload_mut());
         *s.user_header_mut() = h;
-        s.send().map_err(|e| anyhow::anyhow!("weights send: {e:?}"))?;
+        s.send()
+            .map_err(|e| anyhow::anyhow!("weights send: {e:?}"))?;
         let _ = self.notifier.notify_with_custom_event_id(wire::EV_WEIGHTS);
         Ok(())
     }
@@ -253,7 +265,13 @@ impl Book {
         if slot >= self.slots {
             return Err(Reject::Actor(h.actor));
         }
-        h.check(self.tag, version, slot * self.envs_per_actor, shape, payload)?;
+        h.check(
+            self.tag,
+            version,
+            slot * self.envs_per_actor,
+            shape,
+            payload,
+        )?;
         if h.incarnation < self.current[slot] {
             return Err(Reject::Incarnation {
                 got: h.incarnation,
@@ -272,10 +290,16 @@ impl Book {
     fn supervision(&mut self, log: &mut dyn FnMut(&str)) -> anyhow::Result<()> {
         while let Ok(ev) = self.supervisor.events.try_recv() {
             match ev {
-                Event::Spawned { slot, incarnation, pid } => {
+                Event::Spawned {
+                    slot,
+                    incarnation,
+                    pid,
+                } => {
                     if incarnation > self.current[slot] {
                         self.respawns += 1;
-                        log(&format!("respawned actor {slot} as incarnation {incarnation} (pid {pid})"));
+                        log(&format!(
+                            "respawned actor {slot} as incarnation {incarnation} (pid {pid})"
+                        ));
                     }
                     self.current[slot] = incarnation;
                     self.live[slot] = true;
@@ -289,5 +313,4 @@ impl Book {
         }
         Ok(())
     }
-
 }

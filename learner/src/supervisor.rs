@@ -25,8 +25,15 @@ const QUICK_DEATHS: u32 = 3;
 const STOP_GRACE: Duration = Duration::from_secs(3);
 
 pub enum Event {
-    Spawned { slot: usize, incarnation: u32, pid: u32 },
-    Died { slot: usize, status: String },
+    Spawned {
+        slot: usize,
+        incarnation: u32,
+        pid: u32,
+    },
+    Died {
+        slot: usize,
+        status: String,
+    },
     Failed(String),
 }
 
@@ -131,7 +138,12 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-fn supervise(l: Launch, stop: Arc<AtomicBool>, tx: Sender<Event>, ready: Sender<Result<(), String>>) {
+fn supervise(
+    l: Launch,
+    stop: Arc<AtomicBool>,
+    tx: Sender<Event>,
+    ready: Sender<Result<(), String>>,
+) {
     let setup = || -> anyhow::Result<_> {
         let node = wire::node(&format!("ganglion-supervisor-{}", l.run_id))?;
         let notifier = wire::to_actors(&node, &l.run_id, l.slots)?
@@ -174,10 +186,17 @@ fn supervise(l: Launch, stop: Arc<AtomicBool>, tx: Sender<Event>, ready: Sender<
                 continue;
             };
             s.child = None;
-            let _ = tx.send(Event::Died { slot: i, status: describe(status) });
+            let _ = tx.send(Event::Died {
+                slot: i,
+                status: describe(status),
+            });
             // Dead-node detection: release what the dead actor held in shared memory.
             let _ = node.try_cleanup_dead_nodes();
-            s.quick_deaths = if s.started.elapsed() < QUICK_DEATH { s.quick_deaths + 1 } else { 0 };
+            s.quick_deaths = if s.started.elapsed() < QUICK_DEATH {
+                s.quick_deaths + 1
+            } else {
+                0
+            };
             if s.quick_deaths >= QUICK_DEATHS {
                 let _ = tx.send(Event::Failed(format!(
                     "actor {i} died {QUICK_DEATHS} times within {} s of starting (last: {})",
@@ -202,13 +221,20 @@ fn supervise(l: Launch, stop: Arc<AtomicBool>, tx: Sender<Event>, ready: Sender<
 fn start(l: &Launch, i: usize, s: &mut Slot, tx: &Sender<Event>) -> bool {
     match spawn(l, i, s.incarnation) {
         Ok(child) => {
-            let _ = tx.send(Event::Spawned { slot: i, incarnation: s.incarnation, pid: child.id() });
+            let _ = tx.send(Event::Spawned {
+                slot: i,
+                incarnation: s.incarnation,
+                pid: child.id(),
+            });
             s.child = Some(child);
             s.started = Instant::now();
             true
         }
         Err(e) => {
-            let _ = tx.send(Event::Failed(format!("cannot start {}: {e}", l.bin.display())));
+            let _ = tx.send(Event::Failed(format!(
+                "cannot start {}: {e}",
+                l.bin.display()
+            )));
             false
         }
     }

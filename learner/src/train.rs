@@ -91,7 +91,11 @@ impl Collector {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     signals::install();
-    let mut s = if args.resume { resume(&args)? } else { fresh(&args)? };
+    let mut s = if args.resume {
+        resume(&args)?
+    } else {
+        fresh(&args)?
+    };
     let r = s.run_file.run.clone();
     let run_id = wire::new_run_id();
     PipelineFile {
@@ -167,6 +171,13 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
     let step0 = s.state.step;
     let (mut last_return, mut skipped, mut interrupted) = (f64::NAN, 0usize, false);
     let mut last_ckpt = PathBuf::new();
+    if s.state.iteration >= iterations {
+        eprintln!(
+            "nothing to train: the run is at iteration {} of {iterations}",
+            s.state.iteration
+        );
+        last_ckpt = save(s)?;
+    }
     for it in s.state.iteration + 1..=iterations {
         let lr = if s.cfg.anneal_lr {
             s.cfg.lr * (1.0 - (it - 1) as f64 / iterations as f64)
@@ -175,7 +186,8 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         };
         let norm = s.cfg.normaliser(&s.state.obs_stats);
         let t0 = Instant::now();
-        let batch = match collector.collect(it, &s.policy, &s.state.params, &norm, shape, &progress) {
+        let batch = match collector.collect(it, &s.policy, &s.state.params, &norm, shape, &progress)
+        {
             Ok(b) => b,
             Err(Halt::Interrupted) => {
                 interrupted = true;
@@ -341,8 +353,13 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
     }
     let kind = run_file.env_kind()?;
     let env = kind.make();
-    let policy = Policy::new(run_file.spec()?, env.graph(), env.layout(), env.action_dim())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", cfg_path.display()))?;
+    let policy = Policy::new(
+        run_file.spec()?,
+        env.graph(),
+        env.layout(),
+        env.action_dim(),
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", cfg_path.display()))?;
     let ck_path = run::latest_checkpoint(&dir)?;
     let ck = checkpoint::load(&ck_path, &policy.layout, policy.obs_dim)?;
     let r = &run_file.run;

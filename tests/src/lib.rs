@@ -3,7 +3,7 @@
 //! `cargo test --workspace` builds the `ganglion-learner` and `ganglion-actor` binaries next to
 //! this crate's test executables, in the same target profile folder; [`bin`] finds them there.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Path of a workspace binary built by the same cargo invocation as this test.
@@ -37,4 +37,108 @@ pub fn last_json(out: &Output) -> serde_json::Value {
     let line = stdout.lines().last().unwrap_or_default();
     serde_json::from_str(line)
         .unwrap_or_else(|e| panic!("last stdout line is not JSON ({e}): {line}"))
+}
+
+/// A fresh temporary folder path (removed if it exists) unique to this test process.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ganglion-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A safetensors file as (parsed JSON header, tensor bytes); the header's key order is free.
+pub fn split_safetensors(bytes: &[u8]) -> (serde_json::Value, &[u8]) {
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let header = serde_json::from_slice(&bytes[8..8 + n]).expect("JSON header");
+    (header, &bytes[8 + n..])
+}
+
+/// Whether two checkpoints hold the same tensors, bit for bit (metadata aside).
+pub fn same_tensors(a: &Path, b: &Path) -> bool {
+    let (a, b) = (
+        std::fs::read(a).expect("ckpt a"),
+        std::fs::read(b).expect("ckpt b"),
+    );
+    let ((mut ha, da), (mut hb, db)) = (split_safetensors(&a), split_safetensors(&b));
+    for h in [&mut ha, &mut hb] {
+        h.as_object_mut()
+            .expect("header object")
+            .remove("__metadata__");
+    }
+    ha == hb && da == db
+}
+
+/// An iceoryx2 file prefix of one test: processes started through [`IoxPrefix::learner`] use
+/// it, and dropping it removes whatever is left under it in `/dev/shm`.
+pub struct IoxPrefix(pub String);
+
+impl IoxPrefix {
+    pub fn new(tag: &str) -> Self {
+        IoxPrefix(format!("gt_{tag}_{}_", std::process::id()))
+    }
+
+    /// `ganglion-learner` with this prefix.
+    pub fn learner(&self) -> Command {
+        let mut c = Command::new(bin("ganglion-learner"));
+        c.env("GANGLION_IOX_PREFIX", &self.0);
+        c
+    }
+
+    /// Entries under this prefix in `/dev/shm`, the iceoryx2 global-management file aside.
+    pub fn shm_entries(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.0) && !n.ends_with("global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for IoxPrefix {
+    fn drop(&mut self) {
+        if let Ok(d) = std::fs::read_dir("/dev/shm") {
+            for e in d.filter_map(|e| e.ok()) {
+                if e.file_name().to_string_lossy().starts_with(&self.0) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+}
+
+/// Child processes of `pid` (over all its threads).
+pub fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for t in tasks.filter_map(|t| t.ok()) {
+            if let Ok(s) = std::fs::read_to_string(t.path().join("children")) {
+                out.extend(s.split_whitespace().filter_map(|x| x.parse::<u32>().ok()));
+            }
+        }
+    }
+    out
+}
+
+/// Whether process `pid` exists and is not a zombie.
+pub fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| {
+            !s.rsplit(')')
+                .next()
+                .unwrap_or("")
+                .trim_start()
+                .starts_with('Z')
+        })
+        .unwrap_or(false)
+}
+
+/// Sends `sig` to `pid`.
+pub fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) with a pid and signal number.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
 }

@@ -1,13 +1,7 @@
 //! Training and evaluation through the real binary: a short run, its files, and its errors.
 
-use ganglion_tests::{last_json, learner};
+use ganglion_tests::{last_json, learner, split_safetensors, tmp};
 use std::path::PathBuf;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ganglion-e2e-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 #[test]
 fn short_train_then_eval() {
@@ -23,6 +17,8 @@ fn short_train_then_eval() {
         "4",
         "--steps",
         "3000",
+        "--actors",
+        "0",
         "--envs",
         "4",
         "--seed",
@@ -89,6 +85,8 @@ fn short_train_then_eval() {
         "train",
         "--steps",
         "3000",
+        "--actors",
+        "0",
         "--envs",
         "4",
         "--seed",
@@ -119,13 +117,6 @@ fn short_train_then_eval() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("checksum mismatch"), "{err}");
-}
-
-/// A safetensors file as (parsed JSON header, tensor bytes); the header's key order is free.
-fn split_safetensors(bytes: &[u8]) -> (serde_json::Value, &[u8]) {
-    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
-    let header = serde_json::from_slice(&bytes[8..8 + n]).expect("JSON header");
-    (header, &bytes[8 + n..])
 }
 
 #[test]

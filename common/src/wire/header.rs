@@ -167,7 +167,14 @@ impl WeightsHeader {
 }
 
 impl RolloutHeader {
-    pub fn new(run_tag: u64, actor: u32, incarnation: u32, version: u64, first_env: usize, shape: RolloutShape) -> Self {
+    pub fn new(
+        run_tag: u64,
+        actor: u32,
+        incarnation: u32,
+        version: u64,
+        first_env: usize,
+        shape: RolloutShape,
+    ) -> Self {
         RolloutHeader {
             magic: ROLLOUT_MAGIC,
             layout_version: LAYOUT_VERSION,
@@ -194,7 +201,7 @@ impl RolloutHeader {
     }
 
     /// Checks everything but the actor slot's bookkeeping: magic, layout, run, that the shape
-    /// is `expected` starting at env `first_env`, the payload length, version and finiteness.
+    /// is `expected` starting at env `first_env`, the payload length, finiteness and version.
     pub fn check(
         &self,
         run_tag: u64,
@@ -213,7 +220,14 @@ impl RolloutHeader {
             return Err(Reject::Run(self.run_tag));
         }
         let tuple = |f: u64, s: RolloutShape| {
-            (f, s.n_envs as u64, s.n_steps as u64, s.obs_dim as u64, s.n_act as u64, s.len() as u64)
+            (
+                f,
+                s.n_envs as u64,
+                s.n_steps as u64,
+                s.obs_dim as u64,
+                s.n_act as u64,
+                s.len() as u64,
+            )
         };
         let got = (
             self.first_env as u64,
@@ -236,14 +250,14 @@ impl RolloutHeader {
                 header: self.len,
             });
         }
+        if let Some(i) = payload.iter().position(|x| !x.is_finite()) {
+            return Err(Reject::NonFinite(i));
+        }
         if self.version != version {
             return Err(Reject::Version {
                 got: self.version,
                 expected: version,
             });
-        }
-        if let Some(i) = payload.iter().position(|x| !x.is_finite()) {
-            return Err(Reject::NonFinite(i));
         }
         Ok(())
     }

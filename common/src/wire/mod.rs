@@ -59,19 +59,28 @@ fn iox<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> WireError + '_ {
 /// The iceoryx2 config: defaults, with the file prefix from `GANGLION_IOX_PREFIX` (default
 /// `ganglion_`), so tests and parallel users get their own domain.
 pub fn config() -> Result<Config, WireError> {
-    let mut cfg = Config::default();
     let prefix = std::env::var("GANGLION_IOX_PREFIX").unwrap_or_else(|_| "ganglion_".into());
+    config_with_prefix(&prefix)
+}
+
+/// The iceoryx2 config with file prefix `prefix`.
+pub fn config_with_prefix(prefix: &str) -> Result<Config, WireError> {
+    let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(iox("GANGLION_IOX_PREFIX"))?;
     Ok(cfg)
 }
 
 /// A node named `name` under our config. Signals are ours, not iceoryx2's.
 pub fn node(name: &str) -> Result<Node<Ipc>, WireError> {
+    node_in(name, &config()?)
+}
+
+/// A node named `name` under `cfg`.
+pub fn node_in(name: &str, cfg: &Config) -> Result<Node<Ipc>, WireError> {
     set_log_level(LogLevel::Error);
-    let cfg = config()?;
     NodeBuilder::new()
         .name(&NodeName::new(name).map_err(iox("node name"))?)
-        .config(&cfg)
+        .config(cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
         .map_err(iox("create node"))

@@ -3,6 +3,7 @@
 use super::*;
 use ganglion_common::env::EnvKind;
 use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use ganglion_common::rollout::Section;
 
 #[test]
 fn gae_matches_hand_computation_with_termination_and_truncation() {

@@ -1,0 +1,335 @@
+//! The actor/learner pipeline through the real binaries, each test under its own iceoryx2
+//! prefix: split invariance, a killed actor, a killed learner, a rogue publisher, Ctrl-C and
+//! resume.
+
+use ganglion_common::rollout::RolloutShape;
+use ganglion_common::wire::{self, RolloutHeader};
+use ganglion_tests::{
+    IoxPrefix, alive, children, last_json, same_tensors, signal, split_safetensors, tmp,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
+    let out = p
+        .learner()
+        .args([
+            "train",
+            "--env",
+            "pr2",
+            "--policy",
+            "individual",
+            "--feature-dim",
+            "4",
+        ])
+        .args([
+            "--seed",
+            "5",
+            "--run-dir",
+            &dir.display().to_string(),
+            "--json",
+        ])
+        .args(extra)
+        .output()
+        .expect("learner starts");
+    assert!(
+        out.status.success(),
+        "train {extra:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn spawn_train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Child {
+    p.learner()
+        .args([
+            "train",
+            "--env",
+            "pr2",
+            "--policy",
+            "individual",
+            "--feature-dim",
+            "4",
+        ])
+        .args([
+            "--seed",
+            "5",
+            "--run-dir",
+            &dir.display().to_string(),
+            "--json",
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("learner starts")
+}
+
+fn checkpoint(out: &Output) -> PathBuf {
+    PathBuf::from(last_json(out)["checkpoint"].as_str().expect("checkpoint"))
+}
+
+/// Waits until `pid` has `n` live children and returns them.
+fn wait_children(pid: u32, n: usize) -> Vec<u32> {
+    let t0 = Instant::now();
+    loop {
+        let c: Vec<u32> = children(pid).into_iter().filter(|c| alive(*c)).collect();
+        if c.len() >= n {
+            return c;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no {n} actors under the learner"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Waits until the run's metrics.csv has `n` iterations.
+fn wait_iterations(dir: &Path, n: usize) {
+    let t0 = Instant::now();
+    while std::fs::read_to_string(dir.join("metrics.csv")).map_or(0, |m| m.lines().count()) < n + 1
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn mean_returns(dir: &Path) -> Vec<f64> {
+    let m = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics");
+    m.lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(5)?.parse::<f64>().ok())
+        .filter(|x| x.is_finite())
+        .collect()
+}
+
+#[test]
+fn two_actors_learn_the_same_bits_as_in_process() {
+    let p = IoxPrefix::new("split");
+    let (d0, d2) = (tmp("split0"), tmp("split2"));
+    // pr2 starts learning visibly after about 80k steps.
+    let steps = ["--steps", "122880"];
+    let a0 = train(
+        &p,
+        &d0,
+        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
+    );
+    let a2 = train(
+        &p,
+        &d2,
+        &[&steps[..], &["--actors", "2", "--envs-per-actor", "4"]].concat(),
+    );
+    assert!(
+        same_tensors(&checkpoint(&a0), &checkpoint(&a2)),
+        "--actors 0 --envs 8 and --actors 2 --envs-per-actor 4 gave different weights"
+    );
+    let r = mean_returns(&d2);
+    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len() as f64;
+    let (first, last) = (mean(&r[..5]), mean(&r[r.len() - 5..]));
+    assert!(
+        last > first + 10.0,
+        "no learning over 60 iterations: return {first} -> {last}"
+    );
+    assert!(
+        p.shm_entries().is_empty(),
+        "left in /dev/shm: {:?}",
+        p.shm_entries()
+    );
+}
+
+#[test]
+fn a_killed_actor_is_respawned_and_the_run_completes() {
+    let p = IoxPrefix::new("kill_actor");
+    let dir = tmp("kill_actor");
+    let child = spawn_train(&p, &dir, &["--steps", "40960", "--actors", "2"]);
+    let actors = wait_children(child.id(), 2);
+    wait_iterations(&dir, 2);
+    signal(actors[0], libc::SIGKILL);
+    let out = child.wait_with_output().expect("learner exits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let j = last_json(&out);
+    assert_eq!(j["steps"], 40960);
+    assert!(j["respawns"].as_u64().is_some_and(|n| n >= 1), "{j}");
+    assert!(
+        err.contains("respawned actor"),
+        "no respawn in the log: {err}"
+    );
+    assert!(
+        p.shm_entries().is_empty(),
+        "left in /dev/shm: {:?}",
+        p.shm_entries()
+    );
+}
+
+#[test]
+fn a_killed_learner_takes_its_actors_along() {
+    let p = IoxPrefix::new("kill_learner");
+    let dir = tmp("kill_learner");
+    let mut child = spawn_train(&p, &dir, &["--steps", "1000000", "--actors", "2"]);
+    let actors = wait_children(child.id(), 2);
+    wait_iterations(&dir, 1);
+    signal(child.id(), libc::SIGKILL);
+    let _ = child.wait();
+    let t0 = Instant::now();
+    while actors.iter().any(|a| alive(*a)) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(3),
+            "actors outlived the learner by 3 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The next start cleans what the dead learner left.
+    let next = tmp("kill_learner_next");
+    train(&p, &next, &["--steps", "2048", "--actors", "1"]);
+    assert!(
+        p.shm_entries().is_empty(),
+        "left in /dev/shm: {:?}",
+        p.shm_entries()
+    );
+}
+
+/// Sends rollouts with a wrong shape, a wrong version and NaNs on a live run's service, and
+/// keeps its publisher alive (samples of a dropped publisher may never be received) until
+/// `meanwhile` returns.
+fn rogue<T>(p: &IoxPrefix, dir: &Path, meanwhile: impl FnOnce() -> T) -> (usize, T) {
+    let t0 = Instant::now();
+    let pipe = loop {
+        if let Ok(f) = ganglion_common::run::PipelineFile::read(dir) {
+            break f;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "no pipeline.toml");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let cfg = wire::config_with_prefix(&p.0).expect("config");
+    let node = wire::node_in("rogue", &cfg).expect("node");
+    let publisher = wire::rollouts(&node, &pipe.run_id, 2)
+        .expect("rollout service")
+        .publisher_builder()
+        .initial_max_slice_len(1 << 20)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .expect("rogue publisher");
+    let notifier = wire::to_learner(&node, &pipe.run_id, 2)
+        .expect("event service")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
+    let tag = wire::run_tag(&pipe.run_id);
+    let good = RolloutShape {
+        n_envs: 4,
+        n_steps: 256,
+        obs_dim: 62,
+        n_act: 7,
+    };
+    let bad_shape = RolloutShape { n_envs: 3, ..good };
+    let cases: [(RolloutShape, u64, bool); 3] =
+        [(bad_shape, 2, false), (good, 999, false), (good, 2, true)];
+    for (shape, version, nan) in cases {
+        let mut s = publisher.loan_slice(shape.len()).expect("loan");
+        if nan {
+            s.payload_mut()[17] = f32::NAN;
+        }
+        *s.user_header_mut() = RolloutHeader::new(tag, 0, 0, version, 0, shape);
+        s.send().expect("send");
+        let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
+    }
+    (cases.len(), meanwhile())
+}
+
+#[test]
+fn rogue_samples_are_dropped_and_training_is_unaffected() {
+    let p = IoxPrefix::new("rogue");
+    let (d0, d2) = (tmp("rogue0"), tmp("rogue2"));
+    let child = spawn_train(&p, &d2, &["--steps", "20480", "--actors", "2"]);
+    wait_iterations(&d2, 1);
+    let (sent, out) = rogue(&p, &d2, || child.wait_with_output().expect("learner exits"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let j = last_json(&out);
+    assert!(
+        j["dropped_samples"]
+            .as_u64()
+            .is_some_and(|n| n >= sent as u64),
+        "{j}\n{err}"
+    );
+    for why in ["shape (", "version 999, expected", "non-finite value"] {
+        assert!(err.contains(why), "no `{why}` rejection logged: {err}");
+    }
+    let a0 = train(
+        &p,
+        &d0,
+        &["--steps", "20480", "--actors", "0", "--envs", "8"],
+    );
+    assert!(
+        same_tensors(&checkpoint(&a0), &checkpoint(&out)),
+        "the rogue changed the weights"
+    );
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_resume_restores_that_state() {
+    let p = IoxPrefix::new("resume");
+    let dir = tmp("resume");
+    let cfg = dir.with_extension("toml");
+    std::fs::write(&cfg, "checkpoint_every = 1\n").expect("config");
+    let cfg = cfg.display().to_string();
+    let child = spawn_train(
+        &p,
+        &dir,
+        &["--steps", "40960", "--actors", "2", "--config", &cfg],
+    );
+    let actors = wait_children(child.id(), 2);
+    wait_iterations(&dir, 3);
+    signal(child.id(), libc::SIGINT);
+    let out = child.wait_with_output().expect("learner exits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "Ctrl-C must exit 0: {err}");
+    let j = last_json(&out);
+    assert_eq!(j["interrupted"], true, "{j}");
+    assert!(
+        actors.iter().all(|a| !alive(*a)),
+        "actors outlived the learner"
+    );
+    let stopped_at = j["iterations"].as_u64().expect("iterations");
+    let ck = checkpoint(&out);
+    assert!(ck.ends_with(format!("ckpt-{stopped_at:06}.safetensors")));
+    let before = std::fs::read(&ck).expect("checkpoint");
+
+    // Resuming to the checkpoint's own step count runs nothing and re-saves the restored
+    // state: the same tensors prove the whole state (θ, Adam, statistics, streams) round-trips.
+    let steps = (stopped_at * 2048).to_string();
+    let again = train(&p, &dir, &["--resume", "--steps", &steps]);
+    assert_eq!(last_json(&again)["iterations"], stopped_at);
+    let after = std::fs::read(checkpoint(&again)).expect("re-saved checkpoint");
+    let (mut hb, db) = split_safetensors(&before);
+    let (mut ha, da) = split_safetensors(&after);
+    hb.as_object_mut().expect("header").remove("__metadata__");
+    ha.as_object_mut().expect("header").remove("__metadata__");
+    assert!(
+        hb == ha && db == da,
+        "resume did not restore the checkpointed state"
+    );
+
+    // Resuming to the full total completes the run.
+    let done = train(&p, &dir, &["--resume", "--steps", "40960"]);
+    assert_eq!(last_json(&done)["steps"], 40960);
+    // A second learner on a live run folder is refused.
+    let busy = spawn_train(&p, &dir, &["--resume", "--steps", "81920"]);
+    std::thread::sleep(Duration::from_millis(300));
+    let refused = p
+        .learner()
+        .args(["train", "--resume", "--run-dir", &dir.display().to_string()])
+        .output()
+        .expect("learner starts");
+    signal(busy.id(), libc::SIGINT);
+    let _ = busy.wait_with_output();
+    let e = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{e}");
+    assert!(e.contains("another learner"), "{e}");
+}
