@@ -41,9 +41,12 @@ pub struct PpoConfig {
     pub scale_rewards: bool,
     /// Write a checkpoint every this many iterations (default 50; the last is always written).
     pub checkpoint_every: usize,
-    /// Threads for in-process collection and for each minibatch gradient (default 2). The
-    /// same value gives the same bits; another value changes the gradient's summation order.
+    /// Threads for each minibatch gradient (default 2). The same value gives the same bits;
+    /// another value changes the gradient's summation order.
     pub threads: usize,
+    /// Collector threads of in-process collection, `--actors 0` (default 2). Any value gives
+    /// the same bits.
+    pub collect_threads: usize,
 }
 
 impl Default for PpoConfig {
@@ -67,6 +70,7 @@ impl Default for PpoConfig {
             scale_rewards: true,
             checkpoint_every: 50,
             threads: 2,
+            collect_threads: 2,
         }
     }
 }
@@ -123,6 +127,7 @@ impl PpoConfig {
         count("minibatches", self.minibatches)?;
         count("checkpoint_every", self.checkpoint_every)?;
         count("threads", self.threads)?;
+        count("collect_threads", self.collect_threads)?;
         if self.minibatches > self.steps_per_iter {
             return Err(format!(
                 "field 'minibatches' = {} exceeds steps_per_iter = {}",

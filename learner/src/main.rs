@@ -113,7 +113,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Measure speed: `bench sim`, `bench policy`, `bench train`.
+    /// Measure speed: `bench sim`, `bench policy`, `bench ipc`, `bench train`.
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
@@ -159,10 +159,24 @@ enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
-    /// End-to-end in-process training steps/s (pr2, individual k=4, 8 envs).
+    /// Latency of one weights broadcast over iceoryx2, from the learner's publish to an
+    /// actor's use (median over repeats).
+    Ipc {
+        /// Parameters in the broadcast.
+        #[arg(long, default_value_t = 100_000)]
+        floats: usize,
+        /// Broadcasts to time.
+        #[arg(long, default_value_t = 200)]
+        repeats: usize,
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// End-to-end steps/s of `train` (pr2, individual k=4, 8 envs): in-process, one actor
+    /// with 8 envs and two actors with 4, with the CPU utilisation of each.
     Train {
-        /// PPO iterations of 2048 steps to time.
-        #[arg(long, default_value_t = 10)]
+        /// PPO iterations of 2048 steps to time per mode.
+        #[arg(long, default_value_t = 20)]
         iterations: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
@@ -264,6 +278,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             what: BenchWhat::Train { iterations, json },
         } => bench::train(iterations, json),
+        Command::Bench {
+            what:
+                BenchWhat::Ipc {
+                    floats,
+                    repeats,
+                    json,
+                },
+        } => bench::ipc(floats, repeats, json),
         Command::Rollout {
             env,
             seed,

@@ -55,7 +55,6 @@ struct Ports {
     notifier: Notifier<wire::Ipc>,
     waitset: WaitSet<wire::Ipc>,
     _node: Node<wire::Ipc>,
-    n_weights: usize,
 }
 
 /// Per-slot bookkeeping and the actor processes.
@@ -125,7 +124,6 @@ impl Pipeline {
                 notifier,
                 waitset,
                 _node: node,
-                n_weights,
             },
             book: Book {
                 supervisor,
@@ -238,14 +236,7 @@ impl Ports {
         params: &[f32],
         norm: &Normaliser,
     ) -> anyhow::Result<()> {
-        let mut s = self
-            .weights
-            .loan_slice(self.n_weights)
-            .map_err(|e| anyhow::anyhow!("weights loan: {e:?}"))?;
-        let h = WeightsHeader::fill(tag, version, params, norm, s.payload_mut());
-        *s.user_header_mut() = h;
-        s.send()
-            .map_err(|e| anyhow::anyhow!("weights send: {e:?}"))?;
+        wire::send_weights(&self.weights, tag, version, params, norm)?;
         let _ = self.notifier.notify_with_custom_event_id(wire::EV_WEIGHTS);
         Ok(())
     }

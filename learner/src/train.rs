@@ -106,7 +106,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     .write(&s.dir)?;
     let first_incarnation = s.start * INCARNATIONS_PER_START;
     let mut collector = if r.actors == 0 {
-        let parts = s.cfg.threads.clamp(1, r.envs);
+        let parts = s.cfg.collect_threads.clamp(1, r.envs);
         Collector::InProcess(
             (0..parts)
                 .map(|p| {

@@ -4,6 +4,7 @@ use super::{LAYOUT_VERSION, ROLLOUT_MAGIC, WEIGHTS_MAGIC};
 use crate::norm::Normaliser;
 use crate::rollout::RolloutShape;
 use iceoryx2::prelude::ZeroCopySend;
+use std::mem::MaybeUninit;
 
 /// Header of a weights sample. The payload is `n_params` parameters, then `n_norm` normaliser
 /// means, then `n_norm` inverse standard deviations.
@@ -73,34 +74,56 @@ pub enum Reject {
     Checksum,
 }
 
-/// A fast 4-lane multiply-xor hash of `a` then `b` as u32 words. Not cryptographic: it catches
-/// torn or corrupted payloads.
-pub fn checksum(a: &[f32], b: &[u32]) -> u64 {
+/// A fast hash of the f32 bit patterns of `parts`, one after another: 8 independent
+/// multiply-xor lanes over pairs of floats, so it runs near memory speed (about 14 µs for 100k
+/// floats). Not cryptographic: it catches torn or corrupted payloads.
+pub fn checksum(parts: &[&[f32]]) -> u64 {
     const P: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut lanes = [1u64, 2, 3, 4];
-    let words = a.iter().map(|x| x.to_bits()).chain(b.iter().copied());
-    for (i, w) in words.enumerate() {
-        let l = &mut lanes[i & 3];
-        *l = (*l ^ w as u64).wrapping_mul(P).rotate_left(29);
+    let mut h = 0xCBF2_9CE4_8422_2325u64;
+    for part in parts {
+        let mut lanes = [1u64, 2, 3, 4, 5, 6, 7, 8];
+        let chunks = part.chunks_exact(16);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (l, x) in lanes.iter_mut().zip(c.chunks_exact(2)) {
+                let w = u64::from(x[0].to_bits()) | (u64::from(x[1].to_bits()) << 32);
+                *l = (*l ^ w).wrapping_mul(P);
+            }
+        }
+        for (l, x) in lanes.iter_mut().zip(tail) {
+            *l = (*l ^ u64::from(x.to_bits())).wrapping_mul(P);
+        }
+        h = (h ^ part.len() as u64).wrapping_mul(P);
+        for l in lanes {
+            h = (h ^ l.rotate_left(29)).wrapping_mul(P);
+        }
     }
-    lanes
-        .iter()
-        .fold(0xCBF2_9CE4_8422_2325, |h, l| (h ^ l).wrapping_mul(P))
+    h
 }
 
 impl WeightsHeader {
-    /// Writes `params` and `norm` into `payload` and returns the matching header.
+    /// Writes `params` and `norm` into the (uninitialised) `payload`, every float of it, and
+    /// returns the matching header.
     pub fn fill(
         run_tag: u64,
         version: u64,
         params: &[f32],
         norm: &Normaliser,
-        payload: &mut [f32],
+        payload: &mut [MaybeUninit<f32>],
     ) -> Self {
         let (p, d) = (params.len(), norm.mean.len());
-        payload[..p].copy_from_slice(params);
-        payload[p..p + d].copy_from_slice(&norm.mean);
-        payload[p + d..p + 2 * d].copy_from_slice(&norm.inv_std);
+        assert_eq!(
+            payload.len(),
+            Self::payload_len(p, d),
+            "weights payload size"
+        );
+        let (dst_p, rest) = payload.split_at_mut(p);
+        let (dst_m, dst_s) = rest.split_at_mut(d);
+        for (dst, src) in [(dst_p, params), (dst_m, &norm.mean), (dst_s, &norm.inv_std)] {
+            for (o, x) in dst.iter_mut().zip(src) {
+                o.write(*x);
+            }
+        }
         WeightsHeader {
             magic: WEIGHTS_MAGIC,
             layout_version: LAYOUT_VERSION,
@@ -109,7 +132,7 @@ impl WeightsHeader {
             version,
             n_params: p as u64,
             n_norm: d as u64,
-            checksum: checksum(&payload[..p + 2 * d], &[]),
+            checksum: checksum(&[params, &norm.mean, &norm.inv_std]),
         }
     }
 
@@ -141,15 +164,17 @@ impl WeightsHeader {
                 header: len as u64,
             });
         }
-        if checksum(payload, &[]) != self.checksum {
+        let (params, rest) = payload.split_at(n_params);
+        let (mean, inv_std) = rest.split_at(n_norm);
+        if checksum(&[params, mean, inv_std]) != self.checksum {
             return Err(Reject::Checksum);
         }
         let norm = Normaliser {
-            mean: payload[n_params..n_params + n_norm].to_vec(),
-            inv_std: payload[n_params + n_norm..].to_vec(),
+            mean: mean.to_vec(),
+            inv_std: inv_std.to_vec(),
             clip: self.clip,
         };
-        Ok((&payload[..n_params], norm))
+        Ok((params, norm))
     }
 
     fn check_common(&self, run_tag: u64) -> Result<(), Reject> {

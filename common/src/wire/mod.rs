@@ -14,6 +14,26 @@ mod header;
 
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
 
+/// Loans a weights sample, writes `params` and `norm` into it and sends it.
+pub fn send_weights(
+    publisher: &iceoryx2::port::publisher::Publisher<Ipc, [f32], WeightsHeader>,
+    run_tag: u64,
+    version: u64,
+    params: &[f32],
+    norm: &crate::norm::Normaliser,
+) -> Result<(), WireError> {
+    let len = WeightsHeader::payload_len(params.len(), norm.mean.len());
+    let mut s = publisher
+        .loan_slice_uninit(len)
+        .map_err(iox("weights loan"))?;
+    let h = WeightsHeader::fill(run_tag, version, params, norm, s.payload_mut());
+    // SAFETY: `fill` wrote every float of the payload.
+    let mut s = unsafe { s.assume_init() };
+    *s.user_header_mut() = h;
+    s.send().map_err(iox("weights send"))?;
+    Ok(())
+}
+
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -208,6 +228,7 @@ pub fn new_run_id() -> String {
 
 /// The run tag carried in headers: a hash of the run id.
 pub fn run_tag(run: &str) -> u64 {
-    let words: Vec<u32> = run.bytes().map(u32::from).collect();
-    checksum(&[], &words)
+    run.bytes().fold(0xCBF2_9CE4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+    })
 }

@@ -6,9 +6,15 @@ use ganglion_common::env::{Env, EnvKind};
 use ganglion_common::nn::{gemm, matmul_flops};
 use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
 use ganglion_common::rng::Rng;
-use ganglion_common::rollout::{EnvGroup, collect_all, split_groups};
+use ganglion_common::rollout::EnvGroup;
 use serde_json::json;
 use std::time::Instant;
+
+mod ipc;
+mod train;
+
+pub use ipc::ipc;
+pub use train::train;
 
 /// One timed repeat: `steps` env steps with uniform random actions, resetting as episodes end.
 /// Returns the seconds taken. Observations, rewards and resets are included in the time.
@@ -164,59 +170,6 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
         println!(
             "nervenet k=64 update: {:.0} % of the faer peak",
             100.0 * nervenet64 / peak
-        );
-    }
-    Ok(())
-}
-
-/// End-to-end in-process training speed: pr2, individual k=4, 8 envs.
-pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(iterations > 0, "--iterations must be at least 1");
-    let kind = EnvKind::Pr2;
-    let cfg = PpoConfig::default();
-    let n_envs = 8;
-    let env = kind.make();
-    let spec = PolicySpec {
-        kind: PolicyKind::Individual,
-        k: 4,
-        head: HeadKind::Linear,
-    };
-    let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
-        .map_err(anyhow::Error::msg)?;
-    let mut state = LearnerState::new(&pol, env.layout(), &cfg, n_envs, 1);
-    let mut groups = split_groups(kind, 1, n_envs, cfg.threads);
-    let (mut collect_s, mut update_s) = (0.0, 0.0);
-    let start = Instant::now();
-    for it in 0..iterations {
-        eprint!("\rbench train: iteration {}/{iterations}   ", it + 1);
-        let norm = state.obs_stats.normaliser(cfg.obs_clip as f32);
-        let t = Instant::now();
-        let rollout = collect_all(
-            &mut groups,
-            &pol,
-            &state.params,
-            &norm,
-            cfg.steps_per_env(n_envs),
-        );
-        collect_s += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        crate::ppo::update(&pol, &cfg, &mut state, &rollout, &norm, cfg.lr);
-        update_s += t.elapsed().as_secs_f64();
-    }
-    eprintln!();
-    let wall = start.elapsed().as_secs_f64();
-    let sps = state.step as f64 / wall;
-    let out = json!({
-        "env": kind.name(), "policy": "individual", "k": 4, "envs": n_envs, "steps": state.step,
-        "in_process_steps_per_s": sps, "collect_s": collect_s, "update_s": update_s,
-        "one_million_steps_s": 1e6 / sps,
-    });
-    if as_json {
-        println!("{out}");
-    } else {
-        println!(
-            "in-process pr2 individual k=4, 8 envs: {sps:.0} steps/s ({collect_s:.2} s collecting, {update_s:.2} s updating); 1M steps ≈ {:.1} min",
-            1e6 / sps / 60.0
         );
     }
     Ok(())
