@@ -9,7 +9,9 @@
 //! `ganglion-actor --run-dir D --actor-id K`.
 
 use clap::Parser;
+use ganglion_common::checkpoint;
 use ganglion_common::env::EnvKind;
+use ganglion_common::episode::EnvTracker;
 use ganglion_common::policy::Policy;
 use ganglion_common::rollout::{EnvGroup, RolloutMut};
 use ganglion_common::run::{PipelineFile, RunSection};
@@ -81,7 +83,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let incarnation = cli.incarnation.unwrap_or_else(clock_incarnation);
     let e = run.envs_per_actor();
     let first_env = cli.actor_id as usize * e;
-    let group = EnvGroup::with_incarnation(kind, run.seed, first_env, e, incarnation);
+    let restart = wire::restart_of(incarnation);
+    let group = match (&pipe.resume_from, restart) {
+        // The first actor of a resumed start puts its envs back where the checkpoint says.
+        (Some(ck), 0) => {
+            let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
+            let tracker = EnvTracker::load(&ck, run.envs, env.action_dim())?;
+            let cursors = &tracker.cursors[first_env..first_env + e];
+            EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+        }
+        _ => EnvGroup::fresh(kind, run.seed, first_env, e, restart),
+    };
     let actor = Actor {
         slot: cli.actor_id,
         incarnation,
@@ -211,7 +223,8 @@ impl Actor {
                 .loan_slice(shape.len())
                 .map_err(|e| anyhow::anyhow!("rollout loan: {e:?}"))?;
             let view = RolloutMut::new(shape, out.payload_mut());
-            self.group.collect_into(&self.policy, params, &norm, view);
+            self.group
+                .collect_into(&self.policy, params, &norm, h.version, view);
             drop(sample);
             *out.user_header_mut() = RolloutHeader::new(
                 tag,

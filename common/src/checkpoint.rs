@@ -60,8 +60,10 @@ pub struct Checkpoint {
     /// Running discounted return per global env (reward scaling).
     pub ret_acc: Vec<f64>,
     pub adam: Adam,
-    /// Named u64 state, e.g. random streams (`rng.learner`).
+    /// Named u64 state: random streams (`rng.*`) and env cursors (`envs.*`).
     pub u64s: BTreeMap<String, Vec<u64>>,
+    /// Named f32 state: the env cursors' actions (`envs.*`).
+    pub f32s: BTreeMap<String, Vec<f32>>,
 }
 
 fn fnv1a(h: &mut u64, bytes: &[u8]) {
@@ -146,6 +148,9 @@ fn tensors(ck: &Checkpoint, layout: &ParamLayout) -> Vec<(String, Dtype, Vec<usi
     ));
     for (name, v) in &ck.u64s {
         t.push((name.clone(), Dtype::U64, vec![v.len()], bytes_u64(v)));
+    }
+    for (name, v) in &ck.f32s {
+        t.push((name.clone(), Dtype::F32, vec![v.len()], bytes_f32(v)));
     }
     t.sort_by(|a, b| a.0.cmp(&b.0));
     t
@@ -362,10 +367,17 @@ pub fn load(
         t: u64s(take("adam.t", Dtype::U64, Some(vec![1]))?)[0],
         eps: f32s(take("adam.eps", Dtype::F32, Some(vec![1]))?)[0],
     };
-    let mut rest = BTreeMap::new();
+    let (mut rest, mut rest_f32) = (BTreeMap::new(), BTreeMap::new());
     for (name, (d, _, b)) in &map {
-        if name.starts_with("rng.") && *d == Dtype::U64 {
-            rest.insert(name.clone(), u64s(b.clone()));
+        let extra = name.starts_with("rng.") || name.starts_with("envs.");
+        match d {
+            Dtype::U64 if extra => {
+                rest.insert(name.clone(), u64s(b.clone()));
+            }
+            Dtype::F32 if extra => {
+                rest_f32.insert(name.clone(), f32s(b.clone()));
+            }
+            _ => {}
         }
     }
     Ok(Checkpoint {
@@ -376,5 +388,6 @@ pub fn load(
         ret_acc,
         adam,
         u64s: rest,
+        f32s: rest_f32,
     })
 }

@@ -4,6 +4,7 @@
 //! - [`env`]: the [`env::Env`] trait and the PR2 reach and Centipede tasks;
 //! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
+//! - [`episode`]: each env's place in its episode, for metrics and exact resume;
 //! - [`rollout`]: collection into flat rollout buffers;
 //! - [`run`]: the run folder's files every process of a run reads;
 //! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent;
@@ -12,6 +13,7 @@
 
 pub mod checkpoint;
 pub mod env;
+pub mod episode;
 pub mod nn;
 pub mod norm;
 pub mod policy;

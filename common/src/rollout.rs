@@ -8,6 +8,7 @@
 //! write it straight into a loaned shared-memory sample and the learner can read it in place.
 
 use crate::env::{Env, EnvKind};
+use crate::episode::EnvCursor;
 use crate::norm::Normaliser;
 use crate::policy::Policy;
 use crate::rng::{Rng, derive_seed};
@@ -241,50 +242,86 @@ impl<'a> RolloutMut<'a> {
 /// Envs with global indices and their streams.
 pub struct EnvGroup {
     envs: Vec<Box<dyn Env>>,
-    episode_rngs: Vec<Rng>,
+    run_seed: u64,
+    first_global: usize,
+    /// Per env: its restart count and the index of its episode in progress.
+    restart: Vec<u32>,
+    episode: Vec<u64>,
     action_rngs: Vec<Rng>,
     obs_dim: usize,
     n_act: usize,
 }
 
+/// The reset seed of global env `g`'s `episode`-th episode after `restart` respawns.
+pub fn episode_seed(run_seed: u64, g: usize, restart: u32, episode: u64) -> u64 {
+    match restart {
+        0 => derive_seed(run_seed, &[STREAM_EPISODES, g as u64, episode]),
+        r => derive_seed(run_seed, &[STREAM_EPISODES, g as u64, episode, r as u64]),
+    }
+}
+
+/// The action-noise stream of global env `g` while collecting with weights `version`.
+pub fn action_stream(run_seed: u64, g: usize, version: u64) -> Rng {
+    Rng::new(derive_seed(run_seed, &[STREAM_ACTIONS, g as u64, version]))
+}
+
 impl EnvGroup {
-    /// Envs `first_global..first_global + n` of a run seeded `run_seed`, each reset.
+    /// Envs `first_global..first_global + n` of a run seeded `run_seed`, each at the start of
+    /// its first episode.
     pub fn new(kind: EnvKind, run_seed: u64, first_global: usize, n: usize) -> Self {
-        Self::with_incarnation(kind, run_seed, first_global, n, 0)
+        Self::fresh(kind, run_seed, first_global, n, 0)
     }
 
-    /// As [`EnvGroup::new`] for the `incarnation`-th start of these envs. Incarnation 0 is a
-    /// run's first start; a respawned actor's envs draw fresh streams instead of replaying the
-    /// episodes its predecessor already ran.
-    pub fn with_incarnation(
+    /// As [`EnvGroup::new`] after `restart` respawns of these envs' actor: a respawned actor's
+    /// envs draw fresh episodes instead of replaying its predecessor's.
+    pub fn fresh(
         kind: EnvKind,
         run_seed: u64,
         first_global: usize,
         n: usize,
-        incarnation: u32,
+        restart: u32,
     ) -> Self {
-        let stream = |key: u64, i: usize| {
-            let g = (first_global + i) as u64;
-            let seed = match incarnation {
-                0 => derive_seed(run_seed, &[key, g]),
-                inc => derive_seed(run_seed, &[key, g, inc as u64]),
-            };
-            Rng::new(seed)
-        };
-        let mut envs: Vec<Box<dyn Env>> = (0..n).map(|_| kind.make()).collect();
-        let mut episode_rngs: Vec<Rng> = (0..n).map(|i| stream(STREAM_EPISODES, i)).collect();
-        let action_rngs = (0..n).map(|i| stream(STREAM_ACTIONS, i)).collect();
-        for (e, r) in envs.iter_mut().zip(&mut episode_rngs) {
-            e.reset(r.next_u64());
+        let cursors = vec![EnvCursor::fresh(restart); n];
+        Self::restore(kind, run_seed, first_global, &cursors).expect("fresh cursors replay")
+    }
+
+    /// Envs `first_global..` put back where `cursors` say: each is reset to its episode's seed
+    /// and replays the episode's actions, bit for bit what the original run did.
+    pub fn restore(
+        kind: EnvKind,
+        run_seed: u64,
+        first_global: usize,
+        cursors: &[EnvCursor],
+    ) -> Result<Self, String> {
+        let mut envs: Vec<Box<dyn Env>> = Vec::with_capacity(cursors.len());
+        for (i, c) in cursors.iter().enumerate() {
+            let g = first_global + i;
+            let mut env = kind.make();
+            env.reset(episode_seed(run_seed, g, c.restart, c.episode));
+            let a = env.action_dim();
+            for (t, act) in c.actions.chunks(a).enumerate() {
+                let step = env
+                    .step(act)
+                    .map_err(|e| format!("env {g}: replay step {t}: {e}"))?;
+                if step.done() {
+                    return Err(format!(
+                        "env {g}: its episode ends during replay at step {t}"
+                    ));
+                }
+            }
+            envs.push(env);
         }
         let (obs_dim, n_act) = (envs[0].layout().dim, envs[0].action_dim());
-        EnvGroup {
+        Ok(EnvGroup {
             envs,
-            episode_rngs,
-            action_rngs,
+            run_seed,
+            first_global,
+            restart: cursors.iter().map(|c| c.restart).collect(),
+            episode: cursors.iter().map(|c| c.episode).collect(),
+            action_rngs: Vec::new(),
             obs_dim,
             n_act,
-        }
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -305,16 +342,18 @@ impl EnvGroup {
         }
     }
 
-    /// Steps every env `n_steps` times with `params` under the frozen `norm`.
+    /// Steps every env `n_steps` times with weights `version` (`params` under the frozen
+    /// `norm`).
     pub fn collect(
         &mut self,
         policy: &Policy,
         params: &[f32],
         norm: &Normaliser,
+        version: u64,
         n_steps: usize,
     ) -> Rollout {
         let mut r = Rollout::zeros(self.shape(n_steps));
-        self.collect_into(policy, params, norm, r.view_mut());
+        self.collect_into(policy, params, norm, version, r.view_mut());
         r
     }
 
@@ -325,10 +364,14 @@ impl EnvGroup {
         policy: &Policy,
         params: &[f32],
         norm: &Normaliser,
+        version: u64,
         mut out: RolloutMut<'_>,
     ) {
         let (n, d, a) = (self.envs.len(), self.obs_dim, self.n_act);
         assert_eq!(out.shape, self.shape(out.shape.n_steps), "rollout shape");
+        self.action_rngs = (0..n)
+            .map(|e| action_stream(self.run_seed, self.first_global + e, version))
+            .collect();
         let mut raw = vec![0.0f32; n * d];
         let mut normed = vec![0.0f32; n * d];
         for t in 0..out.shape.n_steps {
@@ -357,7 +400,9 @@ impl EnvGroup {
                     fin.fill(0.0);
                 }
                 if step.done() {
-                    let seed = self.episode_rngs[e].next_u64();
+                    self.episode[e] += 1;
+                    let g = self.first_global + e;
+                    let seed = episode_seed(self.run_seed, g, self.restart[e], self.episode[e]);
                     self.envs[e].reset(seed);
                 }
             }
@@ -365,48 +410,6 @@ impl EnvGroup {
         for (e, env) in self.envs.iter().enumerate() {
             out.part(Section::NextObs)[e * d..(e + 1) * d].copy_from_slice(env.obs());
         }
-    }
-}
-
-/// Episode returns and lengths, tracked from a run's rewards and flags in global env order.
-/// The learner keeps one, so in-process and actor runs report the same episodes.
-pub struct EpisodeTracker {
-    ret: Vec<f64>,
-    len: Vec<usize>,
-}
-
-impl EpisodeTracker {
-    pub fn new(n_envs: usize) -> Self {
-        EpisodeTracker {
-            ret: vec![0.0; n_envs],
-            len: vec![0; n_envs],
-        }
-    }
-
-    /// Forgets the episodes in flight on envs `envs` (their actor was respawned).
-    pub fn restart(&mut self, envs: std::ops::Range<usize>) {
-        for e in envs {
-            self.ret[e] = 0.0;
-            self.len[e] = 0;
-        }
-    }
-
-    /// The (return, length) of every episode that ended in `r`.
-    pub fn track(&mut self, r: &Rollout) -> Vec<(f64, usize)> {
-        let mut done = Vec::new();
-        for e in 0..r.shape.n_envs {
-            for t in 0..r.shape.n_steps {
-                let i = r.idx(e, t);
-                self.ret[e] += r.rewards()[i] as f64;
-                self.len[e] += 1;
-                if r.terminated(i) || r.truncated(i) {
-                    done.push((self.ret[e], self.len[e]));
-                    self.ret[e] = 0.0;
-                    self.len[e] = 0;
-                }
-            }
-        }
-        done
     }
 }
 
@@ -429,6 +432,7 @@ pub fn collect_all(
     policy: &Policy,
     params: &[f32],
     norm: &Normaliser,
+    version: u64,
     n_steps: usize,
 ) -> Rollout {
     let counts: Vec<usize> = groups.iter().map(|g| g.len()).collect();
@@ -437,7 +441,7 @@ pub fn collect_all(
     let views = r.view_mut().split_envs(&counts);
     std::thread::scope(|s| {
         for (g, v) in groups.iter_mut().zip(views) {
-            s.spawn(move || g.collect_into(policy, params, norm, v));
+            s.spawn(move || g.collect_into(policy, params, norm, version, v));
         }
     });
     r

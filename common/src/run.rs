@@ -76,6 +76,9 @@ pub struct PipelineFile {
     pub start: u32,
     /// Process id of the learner.
     pub learner_pid: u32,
+    /// The checkpoint this start resumed from; actors restore their envs from it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume_from: Option<PathBuf>,
 }
 
 impl PipelineFile {

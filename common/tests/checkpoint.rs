@@ -45,7 +45,11 @@ fn sample(p: &Policy) -> Checkpoint {
         ret_stats: RunningStats::new(1),
         ret_acc: vec![0.25, -1.0],
         adam,
-        u64s: BTreeMap::from([("rng.learner".to_string(), vec![1, 2, 3, 4])]),
+        u64s: BTreeMap::from([
+            ("rng.learner".to_string(), vec![1, 2, 3, 4]),
+            ("envs.episode".to_string(), vec![7, 0]),
+        ]),
+        f32s: BTreeMap::from([("envs.actions".to_string(), vec![0.5, -1.5, 2.0])]),
     }
 }
 

@@ -1,9 +1,10 @@
 //! Collection gives the same bits however the envs are split into groups.
 
 use ganglion_common::env::EnvKind;
+use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
-use ganglion_common::rollout::{Rollout, collect_all, split_groups};
+use ganglion_common::rollout::{EnvGroup, Rollout, collect_all, split_groups};
 
 #[test]
 fn any_split_of_the_envs_collects_the_same_bits() {
@@ -20,8 +21,8 @@ fn any_split_of_the_envs_collects_the_same_bits() {
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0);
         let collect = |parts: usize| {
             let mut groups = split_groups(kind, 5, 6, parts);
-            let a = collect_all(&mut groups, &policy, &params, &norm, 40);
-            let b = collect_all(&mut groups, &policy, &params, &norm, 40);
+            let a = collect_all(&mut groups, &policy, &params, &norm, 1, 40);
+            let b = collect_all(&mut groups, &policy, &params, &norm, 2, 40);
             (a, b)
         };
         let (one_a, one_b) = collect(1);
@@ -40,7 +41,7 @@ fn any_split_of_the_envs_collects_the_same_bits() {
             let mut placed = Rollout::zeros(one_a.shape);
             let mut first = 0;
             for g in &mut groups {
-                let part = g.collect(&policy, &params, &norm, 40);
+                let part = g.collect(&policy, &params, &norm, 1, 40);
                 placed.place(first, part.shape, &part.data);
                 first += part.shape.n_envs;
             }
@@ -57,5 +58,39 @@ fn node_type_statistics_groups_cover_each_coordinate_once() {
         let mut seen: Vec<usize> = groups.concat();
         seen.sort();
         assert_eq!(seen, (0..env.layout().dim).collect::<Vec<_>>(), "{kind}");
+    }
+}
+
+#[test]
+fn envs_restored_from_their_cursors_continue_bit_for_bit() {
+    for kind in EnvKind::ALL {
+        let env = kind.make();
+        let spec = PolicySpec {
+            kind: PolicyKind::Mlp,
+            k: 8,
+            head: HeadKind::Linear,
+        };
+        let policy =
+            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let params = policy.init_params(4);
+        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0);
+        // 3 envs, 3 iterations of 70 steps: pr2 episodes (100 steps) end mid-iteration.
+        let mut group = split_groups(kind, 9, 3, 1).remove(0);
+        let mut tracker = EnvTracker::new(3, env.action_dim());
+        let mut ended = 0;
+        for v in 1..=2 {
+            let r = group.collect(&policy, &params, &norm, v, 70);
+            ended += tracker.track(&r).len();
+        }
+        let original = group.collect(&policy, &params, &norm, 3, 70);
+        let mut restored = EnvGroup::restore(kind, 9, 0, &tracker.cursors).expect("restore");
+        let again = restored.collect(&policy, &params, &norm, 3, 70);
+        assert!(
+            original.data == again.data,
+            "{kind}: the restored envs diverge"
+        );
+        if kind == EnvKind::Pr2 {
+            assert!(ended > 0 && tracker.cursors.iter().all(|c| c.episode == 1));
+        }
     }
 }

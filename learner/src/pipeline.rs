@@ -27,10 +27,11 @@ pub enum Halt {
     Failed(#[from] anyhow::Error),
 }
 
-/// A batch and the env ranges whose actor restarted since the last batch.
+/// A batch, and the env ranges whose actor restarted since the last batch with the restart
+/// count of the new actor.
 pub struct Batch {
     pub rollout: Rollout,
-    pub restarted: Vec<Range<usize>>,
+    pub restarted: Vec<(Range<usize>, u32)>,
 }
 
 pub struct PipelineArgs {
@@ -203,7 +204,10 @@ impl Pipeline {
                         batch.rollout.place(first, per_actor, s.payload());
                         if book.used[slot] != Some(h.incarnation) {
                             if book.used[slot].is_some() {
-                                batch.restarted.push(first..first + book.envs_per_actor);
+                                let envs = first..first + book.envs_per_actor;
+                                batch
+                                    .restarted
+                                    .push((envs, wire::restart_of(h.incarnation)));
                             }
                             book.used[slot] = Some(h.incarnation);
                         }

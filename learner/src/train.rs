@@ -9,9 +9,10 @@ use crate::run::{self, RunFile, RunSection};
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Checkpoint, Meta};
 use ganglion_common::env::EnvKind;
+use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::Normaliser;
 use ganglion_common::policy::{Policy, PolicySpec};
-use ganglion_common::rollout::{EnvGroup, EpisodeTracker, RolloutShape, collect_all};
+use ganglion_common::rollout::{EnvGroup, RolloutShape, collect_all};
 use ganglion_common::run::PipelineFile;
 use ganglion_common::{rng::Rng, signals, wire};
 use std::collections::BTreeMap;
@@ -36,8 +37,6 @@ pub struct TrainArgs {
 
 pub const DEFAULT_STEPS: u64 = 1_000_000;
 pub const DEFAULT_ENVS: usize = 8;
-/// Each learner start's incarnations begin at `start × INCARNATIONS_PER_START`.
-const INCARNATIONS_PER_START: u32 = 1 << 16;
 
 const METRICS_HEADER: &str = "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s";
 
@@ -51,7 +50,9 @@ struct Setup {
     kind: EnvKind,
     policy: Policy,
     state: LearnerState,
+    tracker: EnvTracker,
     start: u32,
+    resumed_from: Option<PathBuf>,
 }
 
 /// Where an iteration's rollout comes from.
@@ -72,7 +73,7 @@ impl Collector {
     ) -> Result<Batch, Halt> {
         match self {
             Collector::InProcess(groups) => Ok(Batch {
-                rollout: collect_all(groups, policy, params, norm, shape.n_steps),
+                rollout: collect_all(groups, policy, params, norm, version, shape.n_steps),
                 restarted: Vec::new(),
             }),
             Collector::Actors(p) => {
@@ -102,19 +103,20 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         run_id: run_id.clone(),
         start: s.start,
         learner_pid: std::process::id(),
+        resume_from: s.resumed_from.clone(),
     }
     .write(&s.dir)?;
-    let first_incarnation = s.start * INCARNATIONS_PER_START;
+    let first_incarnation = s.start * wire::INCARNATIONS_PER_START;
     let mut collector = if r.actors == 0 {
         let parts = s.cfg.collect_threads.clamp(1, r.envs);
-        Collector::InProcess(
-            (0..parts)
-                .map(|p| {
-                    let (lo, hi) = (p * r.envs / parts, (p + 1) * r.envs / parts);
-                    EnvGroup::with_incarnation(s.kind, r.seed, lo, hi - lo, first_incarnation)
-                })
-                .collect(),
-        )
+        let groups = (0..parts)
+            .map(|p| {
+                let (lo, hi) = (p * r.envs / parts, (p + 1) * r.envs / parts);
+                EnvGroup::restore(s.kind, r.seed, lo, &s.tracker.cursors[lo..hi])
+                    .map_err(|e| anyhow::anyhow!("cannot restore the envs: {e}"))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Collector::InProcess(groups)
     } else {
         let p = Pipeline::start(
             PipelineArgs {
@@ -166,7 +168,6 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         writeln!(metrics, "{METRICS_HEADER}")?;
     }
     let progress = Progress::new(iterations, s.state.iteration);
-    let mut tracker = EpisodeTracker::new(r.envs);
     let start = Instant::now();
     let step0 = s.state.step;
     let (mut last_return, mut skipped, mut interrupted) = (f64::NAN, 0usize, false);
@@ -195,8 +196,8 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
             }
             Err(Halt::Failed(e)) => return Err(e),
         };
-        for envs in &batch.restarted {
-            tracker.restart(envs.clone());
+        for (envs, restart) in &batch.restarted {
+            s.tracker.restart(envs.clone(), *restart);
             s.state.ret_acc[envs.clone()].fill(0.0);
         }
         let t1 = Instant::now();
@@ -209,7 +210,7 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
                 stats.skipped
             ));
         }
-        let episodes = tracker.track(&batch.rollout);
+        let episodes = s.tracker.track(&batch.rollout);
         let (mean_ret, mean_len) = mean_episode(&episodes);
         if !episodes.is_empty() {
             last_return = mean_ret;
@@ -334,7 +335,16 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     let policy = Policy::new(args.spec, env.graph(), env.layout(), env.action_dim())
         .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
     let state = LearnerState::new(&policy, env.layout(), &run_file.ppo, envs, args.seed);
-    finish_setup(dir, lock, run_file, args.env, policy, state, 0)
+    let tracker = EnvTracker::new(envs, env.action_dim());
+    finish_setup(
+        dir,
+        lock,
+        run_file,
+        args.env,
+        policy,
+        (state, tracker),
+        (0, None),
+    )
 }
 
 /// The run in `--run-dir`, from its newest checkpoint.
@@ -371,6 +381,8 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         ck.ret_acc.len(),
         r.envs
     );
+    let tracker = EnvTracker::load(&ck, r.envs, env.action_dim())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", ck_path.display()))?;
     state.params = ck.params;
     state.adam = ck.adam;
     state.obs_stats = ck.obs_stats;
@@ -389,7 +401,15 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         state.iteration,
         state.step
     );
-    finish_setup(dir, lock, run_file, kind, policy, state, start)
+    finish_setup(
+        dir,
+        lock,
+        run_file,
+        kind,
+        policy,
+        (state, tracker),
+        (start, Some(ck_path)),
+    )
 }
 
 fn finish_setup(
@@ -398,8 +418,8 @@ fn finish_setup(
     run_file: RunFile,
     kind: EnvKind,
     policy: Policy,
-    state: LearnerState,
-    start: u32,
+    (state, tracker): (LearnerState, EnvTracker),
+    (start, resumed_from): (u32, Option<PathBuf>),
 ) -> anyhow::Result<Setup> {
     let config_text = run_file.to_toml();
     write_atomic(&dir.join("config.toml"), &config_text)?;
@@ -412,7 +432,9 @@ fn finish_setup(
         kind,
         policy,
         state,
+        tracker,
         start,
+        resumed_from,
     })
 }
 
@@ -459,7 +481,7 @@ fn save(s: &Setup) -> anyhow::Result<PathBuf> {
     let path = s.dir.join("checkpoints").join(ckpt_name(s.state.iteration));
     let run = &s.run_file.run;
     let st = &s.state;
-    let ck = Checkpoint {
+    let mut ck = Checkpoint {
         meta: Meta {
             env: run.env.clone(),
             policy: run.policy.clone(),
@@ -476,7 +498,9 @@ fn save(s: &Setup) -> anyhow::Result<PathBuf> {
         ret_acc: st.ret_acc.clone(),
         adam: st.adam.clone(),
         u64s: BTreeMap::from([("rng.learner".to_string(), st.rng.state().to_vec())]),
+        f32s: BTreeMap::new(),
     };
+    s.tracker.save(&mut ck);
     checkpoint::save(&path, &ck, &s.policy.layout)?;
     Ok(path)
 }

@@ -4,9 +4,7 @@
 
 use ganglion_common::rollout::RolloutShape;
 use ganglion_common::wire::{self, RolloutHeader};
-use ganglion_tests::{
-    IoxPrefix, alive, children, last_json, same_tensors, signal, split_safetensors, tmp,
-};
+use ganglion_tests::{IoxPrefix, alive, children, last_json, same_tensors, signal, tmp};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -273,17 +271,10 @@ fn rogue_samples_are_dropped_and_training_is_unaffected() {
 }
 
 #[test]
-fn ctrl_c_checkpoints_and_resume_restores_that_state() {
+fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     let p = IoxPrefix::new("resume");
-    let dir = tmp("resume");
-    let cfg = dir.with_extension("toml");
-    std::fs::write(&cfg, "checkpoint_every = 1\n").expect("config");
-    let cfg = cfg.display().to_string();
-    let child = spawn_train(
-        &p,
-        &dir,
-        &["--steps", "40960", "--actors", "2", "--config", &cfg],
-    );
+    let (dir, whole) = (tmp("resume"), tmp("resume_whole"));
+    let child = spawn_train(&p, &dir, &["--steps", "40960", "--actors", "2"]);
     let actors = wait_children(child.id(), 2);
     wait_iterations(&dir, 3);
     signal(child.id(), libc::SIGINT);
@@ -297,31 +288,26 @@ fn ctrl_c_checkpoints_and_resume_restores_that_state() {
         "actors outlived the learner"
     );
     let stopped_at = j["iterations"].as_u64().expect("iterations");
-    let ck = checkpoint(&out);
-    assert!(ck.ends_with(format!("ckpt-{stopped_at:06}.safetensors")));
-    let before = std::fs::read(&ck).expect("checkpoint");
+    assert!(stopped_at < 20, "the run ended before Ctrl-C arrived: {j}");
+    assert!(checkpoint(&out).ends_with(format!("ckpt-{stopped_at:06}.safetensors")));
 
-    // Resuming to the checkpoint's own step count runs nothing and re-saves the restored
-    // state: the same tensors prove the whole state (θ, Adam, statistics, streams) round-trips.
-    let steps = (stopped_at * 2048).to_string();
-    let again = train(&p, &dir, &["--resume", "--steps", &steps]);
-    assert_eq!(last_json(&again)["iterations"], stopped_at);
-    let after = std::fs::read(checkpoint(&again)).expect("re-saved checkpoint");
-    let (mut hb, db) = split_safetensors(&before);
-    let (mut ha, da) = split_safetensors(&after);
-    hb.as_object_mut().expect("header").remove("__metadata__");
-    ha.as_object_mut().expect("header").remove("__metadata__");
+    // Resume continues to the run's own total, with the checkpointed weights, Adam state,
+    // statistics, streams and every env's place in its episode.
+    let resumed = train(&p, &dir, &["--resume"]);
+    assert_eq!(last_json(&resumed)["steps"], 40960);
+    let uninterrupted = train(
+        &p,
+        &whole,
+        &["--steps", "40960", "--actors", "0", "--envs", "8"],
+    );
     assert!(
-        hb == ha && db == da,
-        "resume did not restore the checkpointed state"
+        same_tensors(&checkpoint(&resumed), &checkpoint(&uninterrupted)),
+        "interrupted at iteration {stopped_at} and resumed, the run ends with other weights"
     );
 
-    // Resuming to the full total completes the run.
-    let done = train(&p, &dir, &["--resume", "--steps", "40960"]);
-    assert_eq!(last_json(&done)["steps"], 40960);
     // A second learner on a live run folder is refused.
     let busy = spawn_train(&p, &dir, &["--resume", "--steps", "81920"]);
-    std::thread::sleep(Duration::from_millis(300));
+    std::thread::sleep(Duration::from_millis(500));
     let refused = p
         .learner()
         .args(["train", "--resume", "--run-dir", &dir.display().to_string()])

@@ -39,6 +39,15 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::time::Duration;
 
+/// Each learner start's incarnations begin at `start × INCARNATIONS_PER_START`; the rest is
+/// the slot's respawn count within that start.
+pub const INCARNATIONS_PER_START: u32 = 1 << 16;
+
+/// The respawn count an incarnation stands for (0 = the slot's first actor of its start).
+pub fn restart_of(incarnation: u32) -> u32 {
+    incarnation % INCARNATIONS_PER_START
+}
+
 /// Bumped whenever a header or payload layout changes.
 pub const LAYOUT_VERSION: u32 = 1;
 pub const WEIGHTS_MAGIC: u64 = u64::from_le_bytes(*b"GNGLWGT1");

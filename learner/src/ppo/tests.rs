@@ -130,7 +130,7 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
     let mut state = LearnerState::new(&policy, env.layout(), &cfg, 2, 1);
     let norm = state.obs_stats.normaliser(10.0);
     let mut group = ganglion_common::rollout::EnvGroup::new(kind, 1, 0, 2);
-    let mut rollout = group.collect(&policy, &state.params, &norm, 32);
+    let mut rollout = group.collect(&policy, &state.params, &norm, 1, 32);
     rollout.section_mut(Section::Rewards)[5] = f32::NAN;
     let before = state.params.clone();
     let stats = update(&policy, &cfg, &mut state, &rollout, &norm, 3e-4);

@@ -1,0 +1,156 @@
+//! Where every env of a run is in its episode, as the learner sees it from the rollouts.
+//!
+//! An episode depends only on its seed and its actions, and the seed of env g's j-th episode
+//! is derived from (run seed, g, j). So an env's state at an iteration boundary is its
+//! [`EnvCursor`]: which episode it is in and the actions taken in it so far. The learner keeps
+//! one per global env, checkpoints them, and a resumed run replays them, which makes a resumed
+//! run continue exactly where the interrupted one stopped.
+
+use crate::checkpoint::Checkpoint;
+use crate::rollout::Rollout;
+
+/// One env's place in its episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EnvCursor {
+    /// How often this env's actor was respawned (0 = never); respawned envs draw fresh
+    /// episode streams.
+    pub restart: u32,
+    /// Index of the episode in progress within (env, restart).
+    pub episode: u64,
+    /// Unclipped actions of the episode in progress, `n_act` per step.
+    pub actions: Vec<f32>,
+}
+
+impl EnvCursor {
+    /// A fresh env of the given restart count, at the start of its first episode.
+    pub fn fresh(restart: u32) -> Self {
+        EnvCursor {
+            restart,
+            ..Self::default()
+        }
+    }
+}
+
+/// The cursors and episode returns of all envs of a run, in global env order.
+#[derive(Clone, Debug)]
+pub struct EnvTracker {
+    pub cursors: Vec<EnvCursor>,
+    /// Return of the episode in progress, per env.
+    ret: Vec<f64>,
+    n_act: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("checkpoint env state: {0}")]
+pub struct CursorError(String);
+
+impl EnvTracker {
+    pub fn new(n_envs: usize, n_act: usize) -> Self {
+        EnvTracker {
+            cursors: vec![EnvCursor::fresh(0); n_envs],
+            ret: vec![0.0; n_envs],
+            n_act,
+        }
+    }
+
+    /// Envs `envs` restarted from scratch (their actor was respawned `restart` times).
+    pub fn restart(&mut self, envs: std::ops::Range<usize>, restart: u32) {
+        for e in envs {
+            self.cursors[e] = EnvCursor::fresh(restart);
+            self.ret[e] = 0.0;
+        }
+    }
+
+    /// Advances every cursor through `r` and returns the (return, length) of every episode
+    /// that ended in it.
+    pub fn track(&mut self, r: &Rollout) -> Vec<(f64, usize)> {
+        let a = self.n_act;
+        let mut done = Vec::new();
+        for e in 0..r.shape.n_envs {
+            let c = &mut self.cursors[e];
+            for t in 0..r.shape.n_steps {
+                let i = r.idx(e, t);
+                self.ret[e] += r.rewards()[i] as f64;
+                c.actions
+                    .extend_from_slice(&r.actions()[i * a..(i + 1) * a]);
+                if r.terminated(i) || r.truncated(i) {
+                    done.push((self.ret[e], c.actions.len() / a));
+                    self.ret[e] = 0.0;
+                    c.actions.clear();
+                    c.episode += 1;
+                }
+            }
+        }
+        done
+    }
+
+    /// Stores the tracker as `envs.*` tensors of a checkpoint.
+    pub fn save(&self, ck: &mut Checkpoint) {
+        let c = &self.cursors;
+        let u = |f: &dyn Fn(&EnvCursor) -> u64| c.iter().map(f).collect::<Vec<u64>>();
+        ck.u64s
+            .insert("envs.restart".into(), u(&|c| c.restart as u64));
+        ck.u64s.insert("envs.episode".into(), u(&|c| c.episode));
+        ck.u64s.insert(
+            "envs.steps".into(),
+            u(&|c| (c.actions.len() / self.n_act) as u64),
+        );
+        ck.u64s.insert(
+            "envs.return_bits".into(),
+            self.ret.iter().map(|r| r.to_bits()).collect(),
+        );
+        ck.f32s.insert(
+            "envs.actions".into(),
+            c.iter().flat_map(|c| c.actions.iter().copied()).collect(),
+        );
+    }
+
+    /// The tracker stored in `ck` for `n_envs` envs of `n_act` actions.
+    pub fn load(ck: &Checkpoint, n_envs: usize, n_act: usize) -> Result<Self, CursorError> {
+        let get = |name: &str| {
+            ck.u64s
+                .get(name)
+                .filter(|v| v.len() == n_envs)
+                .ok_or_else(|| CursorError(format!("{name}: missing or not {n_envs} envs")))
+        };
+        let (restart, episode, steps) = (
+            get("envs.restart")?,
+            get("envs.episode")?,
+            get("envs.steps")?,
+        );
+        let ret: Vec<f64> = get("envs.return_bits")?
+            .iter()
+            .map(|b| f64::from_bits(*b))
+            .collect();
+        let actions = ck
+            .f32s
+            .get("envs.actions")
+            .ok_or_else(|| CursorError("envs.actions: missing".into()))?;
+        let total: u64 = steps.iter().sum();
+        if actions.len() as u64 != total * n_act as u64 {
+            return Err(CursorError(format!(
+                "envs.actions holds {} floats, envs.steps says {}",
+                actions.len(),
+                total * n_act as u64
+            )));
+        }
+        let mut at = 0;
+        let mut cursors = Vec::with_capacity(n_envs);
+        for e in 0..n_envs {
+            let n = steps[e] as usize * n_act;
+            let restart = u32::try_from(restart[e])
+                .map_err(|_| CursorError("envs.restart out of range".into()))?;
+            cursors.push(EnvCursor {
+                restart,
+                episode: episode[e],
+                actions: actions[at..at + n].to_vec(),
+            });
+            at += n;
+        }
+        Ok(EnvTracker {
+            cursors,
+            ret,
+            n_act,
+        })
+    }
+}
