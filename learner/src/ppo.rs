@@ -131,7 +131,7 @@ pub fn gae(
 /// L = mean(max(−A·ρ, −A·clip(ρ, 1 ± ε))) + c_v·½·mean((V − R)²) − c_e·H, ρ = exp(log π − log π_old).
 ///
 /// The rows are split into `cfg.threads` fixed contiguous parts whose gradients are computed on
-/// their own threads and summed in part order, so the result depends on `threads` but never on
+/// pool threads and summed in part order, so the result depends on `threads` but never on
 /// timing.
 pub fn minibatch_loss<T: Float>(
     policy: &Policy,
@@ -147,17 +147,13 @@ pub fn minibatch_loss<T: Float>(
     let results: Vec<(Losses, Vec<T>)> = if parts == 1 {
         vec![partial_loss(policy, theta, mb, 0..n, cfg)]
     } else {
-        std::thread::scope(|s| {
-            let handles: Vec<_> = bounds
-                .iter()
-                .cloned()
-                .map(|r| s.spawn(move || partial_loss(policy, theta, mb, r, cfg)))
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("gradient thread"))
-                .collect()
-        })
+        // rayon's pool threads persist: spawning two threads per minibatch cost 7 % of a
+        // run in kernel time. `collect` keeps the part order.
+        use rayon::prelude::*;
+        bounds
+            .into_par_iter()
+            .map(|r| partial_loss(policy, theta, mb, r, cfg))
+            .collect()
     };
     let mut results = results.into_iter();
     let (mut losses, mut grad) = results.next().expect("one part");
