@@ -76,7 +76,7 @@ fn graph_and_layout_sizes() {
     for (i, (p, c)) in g.edges().iter().enumerate() {
         assert_eq!((p.0 as usize, c.0 as usize), (i, i + 1), "pr2 is a chain");
     }
-    assert_eq!(pr2.layout().dim, 6 + 7 * 8);
+    assert_eq!(pr2.layout().dim, 6 + 7 * 9);
 
     let cen = EnvKind::Centipede.make();
     let g = cen.graph();
@@ -188,4 +188,33 @@ fn stepping_past_the_end_is_an_error() {
         env.step(&[0.0; 7]).expect("valid");
     }
     assert_eq!(env.step(&[0.0; 7]), Err(EnvError::EpisodeOver));
+}
+
+/// Each pr2 joint's reach signal is −∂(½‖target − end‖²)/∂q_u, checked by finite differences
+/// of the real forward kinematics.
+#[test]
+fn pr2_reach_signal_is_the_descent_of_half_the_squared_distance() {
+    use ganglion_common::env::{Pr2Config, Pr2Reach};
+    let mut env = Pr2Reach::new(Pr2Config::default());
+    let q = [0.3, -0.2, 0.5, -0.8, 0.4, -0.6, 0.2];
+    let target = [0.55, -0.35, 0.15];
+    env.reset_to(&q, target);
+    let obs = env.obs().to_vec();
+    let half_sq = |q: &[f64]| {
+        let e = env.end_at(q);
+        0.5 * (0..3).map(|i| ((target[i] - e[i]) as f64).powi(2)).sum::<f64>()
+    };
+    let h = 1e-3;
+    for u in 0..7 {
+        let slice = &env.layout().nodes[u + 1];
+        let descent = obs[slice.offset + 8] as f64;
+        let (mut up, mut down) = (q, q);
+        up[u] += h;
+        down[u] -= h;
+        let fd = -(half_sq(&up) - half_sq(&down)) / (2.0 * h);
+        assert!(
+            (descent - fd).abs() < 2e-3 * (1.0 + fd.abs()),
+            "joint {u}: reach signal {descent} vs −∂(½d²)/∂q {fd}"
+        );
+    }
 }

@@ -222,7 +222,7 @@ fn rogue<T>(p: &IoxPrefix, dir: &Path, meanwhile: impl FnOnce() -> T) -> (usize,
     let good = RolloutShape {
         n_envs: 4,
         n_steps: 256,
-        obs_dim: 62,
+        obs_dim: 69,
         n_act: 7,
     };
     let bad_shape = RolloutShape { n_envs: 3, ..good };

@@ -4,7 +4,7 @@ use ganglion_tests::{last_json, learner};
 
 #[test]
 fn describe_json_gives_graph_and_layout() {
-    for (env, nodes, edges, acts, obs) in [("pr2", 8, 7, 7, 62), ("centipede", 17, 16, 16, 145)] {
+    for (env, nodes, edges, acts, obs) in [("pr2", 8, 7, 7, 69), ("centipede", 17, 16, 16, 145)] {
         let out = learner(&["describe", "--env", env, "--json"]);
         assert!(
             out.status.success(),

@@ -67,6 +67,7 @@ impl Pr2Reach {
                     ("velocity", 1),
                     ("end_to_target", 3),
                     ("end_per_rad", 3),
+                    ("descent", 1),
                 ],
             }
         });
@@ -150,6 +151,10 @@ impl Pr2Reach {
             put(&mut self.obs, &mut at, &to_target);
             let col = self.core.sim.hinge_point_jacobian(h, end);
             put(&mut self.obs, &mut at, &col);
+            // J_u · (target − end): how fast turning this joint at +1 rad/s shrinks
+            // ½‖target − end‖², the joint's own share of the reach.
+            let descent = col[0] * to_target[0] + col[1] * to_target[1] + col[2] * to_target[2];
+            put(&mut self.obs, &mut at, &[descent]);
         }
     }
 }

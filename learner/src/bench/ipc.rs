@@ -15,7 +15,7 @@ use serde_json::json;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-const OBS_DIM: usize = 62;
+const OBS_DIM: usize = 69;
 
 fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
