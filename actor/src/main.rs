@@ -94,6 +94,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         _ => EnvGroup::fresh(kind, run.seed, first_env, e, restart),
     };
+    let mut group = group;
+    if let Some(rec) = run.recorder(&cli.run_dir, cli.actor_id, incarnation, env.as_ref(), e)? {
+        group.set_recorder(rec);
+    }
     let actor = Actor {
         slot: cli.actor_id,
         incarnation,
@@ -105,6 +109,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         group,
     };
     actor.serve()
+}
+
+impl Drop for Actor {
+    fn drop(&mut self) {
+        if let Err(e) = self.group.finish_recording() {
+            eprintln!("ganglion-actor {}: recording: {e}", self.slot);
+        }
+    }
 }
 
 /// Seconds since 2025 (plus 2^16, above every learner-assigned incarnation of early starts).

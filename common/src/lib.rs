@@ -5,6 +5,7 @@
 //! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
 //! - [`episode`]: each env's place in its episode, for metrics and exact resume;
+//! - [`record`]: MCAP recordings of every episode, and reading them back;
 //! - [`rollout`]: collection into flat rollout buffers;
 //! - [`run`]: the run folder's files every process of a run reads;
 //! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent;
@@ -17,6 +18,7 @@ pub mod episode;
 pub mod nn;
 pub mod norm;
 pub mod policy;
+pub mod record;
 pub mod rng;
 pub mod robot;
 pub mod rollout;

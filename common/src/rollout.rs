@@ -11,6 +11,7 @@ use crate::env::{Env, EnvKind};
 use crate::episode::EnvCursor;
 use crate::norm::Normaliser;
 use crate::policy::Policy;
+use crate::record::{RecordError, Recorder};
 use crate::rng::{Rng, derive_seed};
 
 /// Stream keys for [`derive_seed`].
@@ -248,6 +249,10 @@ pub struct EnvGroup {
     restart: Vec<u32>,
     episode: Vec<u64>,
     action_rngs: Vec<Rng>,
+    /// Envs whose episode began since their last step: the recorder hears of it at the
+    /// episode's first step, when its weights version is known.
+    fresh: Vec<bool>,
+    recorder: Option<Recorder>,
     obs_dim: usize,
     n_act: usize,
 }
@@ -319,6 +324,9 @@ impl EnvGroup {
             restart: cursors.iter().map(|c| c.restart).collect(),
             episode: cursors.iter().map(|c| c.episode).collect(),
             action_rngs: Vec::new(),
+            // An env restored mid-episode is recorded from its next episode on.
+            fresh: cursors.iter().map(|c| c.actions.is_empty()).collect(),
+            recorder: None,
             obs_dim,
             n_act,
         })
@@ -330,6 +338,16 @@ impl EnvGroup {
 
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
+    }
+
+    /// Records this group's episodes with `recorder` from now on.
+    pub fn set_recorder(&mut self, recorder: Recorder) {
+        self.recorder = Some(recorder);
+    }
+
+    /// Stops recording: finishes the files, reporting a writer failure.
+    pub fn finish_recording(&mut self) -> Result<(), RecordError> {
+        self.recorder.take().map_or(Ok(()), |mut r| r.finish())
     }
 
     /// The shape of a rollout of `n_steps` steps of this group.
@@ -386,9 +404,24 @@ impl EnvGroup {
                 let act = &actions[e * a..(e + 1) * a];
                 out.at(Section::Actions, e, t, a).copy_from_slice(act);
                 out.at(Section::Logp, e, t, 1)[0] = logp[e];
+                let g = self.first_global + e;
+                let pre = match self.recorder.as_mut() {
+                    Some(rec) => {
+                        if std::mem::take(&mut self.fresh[e]) {
+                            let seed =
+                                episode_seed(self.run_seed, g, self.restart[e], self.episode[e]);
+                            rec.begin(e, g as u32, seed, version, self.envs[e].as_ref());
+                        }
+                        rec.capture(e, self.envs[e].as_ref())
+                    }
+                    None => None,
+                };
                 let step = self.envs[e]
                     .step(act)
                     .expect("sampled actions are finite and sized");
+                if let Some(rec) = self.recorder.as_mut() {
+                    rec.step(e, pre, act, &step);
+                }
                 out.at(Section::Rewards, e, t, 1)[0] = step.reward;
                 let flags = ((step.terminated as u32) * FLAG_TERMINATED)
                     | ((step.truncated as u32) * FLAG_TRUNCATED);
@@ -401,10 +434,13 @@ impl EnvGroup {
                 }
                 if step.done() {
                     self.episode[e] += 1;
-                    let g = self.first_global + e;
                     let seed = episode_seed(self.run_seed, g, self.restart[e], self.episode[e]);
                     self.envs[e].reset(seed);
+                    self.fresh[e] = true;
                 }
+            }
+            if let Some(rec) = self.recorder.as_mut() {
+                rec.tick();
             }
         }
         for (e, env) in self.envs.iter().enumerate() {

@@ -24,6 +24,20 @@ pub struct RunSection {
     /// Steps each env takes per iteration.
     #[serde(default)]
     pub steps_per_env: usize,
+    /// Which episodes are recorded to MCAP: `all`, `none` or `every=N`.
+    #[serde(default = "default_record")]
+    pub record: String,
+    /// Recording files rotate at this size, MiB.
+    #[serde(default = "default_rotate_mib")]
+    pub rotate_mib: u64,
+}
+
+fn default_record() -> String {
+    "all".into()
+}
+
+fn default_rotate_mib() -> u64 {
+    crate::record::DEFAULT_ROTATE_BYTES >> 20
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +57,43 @@ impl RunSection {
             k: self.feature_dim,
             head: self.head.parse::<HeadKind>()?,
         })
+    }
+
+    pub fn record_mode(&self) -> Result<crate::record::RecordMode, String> {
+        self.record.parse()
+    }
+
+    /// A recorder for collector `actor` (incarnation `incarnation`) of the run in `dir`, or
+    /// `None` when the run records nothing.
+    pub fn recorder(
+        &self,
+        dir: &Path,
+        actor: u32,
+        incarnation: u32,
+        env: &dyn crate::env::Env,
+        n_envs: usize,
+    ) -> Result<Option<crate::record::Recorder>, RunError> {
+        let mode = self.record_mode().map_err(|message| RunError::File {
+            path: dir.join("config.toml"),
+            message: format!("record: {message}"),
+        })?;
+        if mode == crate::record::RecordMode::None {
+            return Ok(None);
+        }
+        let cfg = crate::record::RecorderConfig {
+            dir: dir.join("episodes"),
+            actor,
+            incarnation,
+            mode,
+            rotate_bytes: self.rotate_mib.max(1) << 20,
+            run_config: std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default(),
+        };
+        crate::record::Recorder::new(cfg, env, n_envs)
+            .map(Some)
+            .map_err(|e| RunError::File {
+                path: dir.join("episodes"),
+                message: e.to_string(),
+            })
     }
 
     /// Envs each actor steps.

@@ -202,7 +202,9 @@ fn pr2_reach_signal_is_the_descent_of_half_the_squared_distance() {
     let obs = env.obs().to_vec();
     let half_sq = |q: &[f64]| {
         let e = env.end_at(q);
-        0.5 * (0..3).map(|i| ((target[i] - e[i]) as f64).powi(2)).sum::<f64>()
+        0.5 * (0..3)
+            .map(|i| ((target[i] - e[i]) as f64).powi(2))
+            .sum::<f64>()
     };
     let h = 1e-3;
     for u in 0..7 {

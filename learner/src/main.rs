@@ -10,6 +10,7 @@ mod eval;
 mod pipeline;
 mod ppo;
 mod progress;
+mod replay;
 mod rollout;
 mod run;
 mod supervisor;
@@ -69,9 +70,16 @@ enum Command {
         #[arg(long, default_value = "auto", value_parser = ["auto", "none"])]
         spawn: String,
         /// Continue the run in --run-dir from its newest checkpoint, with its config.toml
-        /// (the command line's env, policy, seed and actor options are not used).
+        /// (the command line's env, policy, seed, actor and record options are not used).
         #[arg(long)]
         resume: bool,
+        /// Which episodes every collector records to MCAP in <run>/episodes/: all, none or
+        /// every=N.
+        #[arg(long, default_value = "all")]
+        record: String,
+        /// Recording files rotate at this size, MiB.
+        #[arg(long, default_value_t = 256)]
+        rotate_mib: u64,
         /// TOML file overriding PPO settings (keys as in the run's config.toml [ppo] table).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -112,6 +120,28 @@ enum Command {
         /// Print one JSON object on one line instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Read recordings: a summary per weights version, one episode's steps, bit-exact
+    /// verification by re-simulation, or a repaired copy of a truncated file.
+    Replay {
+        /// A recording (.mcap) or a folder of them (e.g. <run>/episodes).
+        path: PathBuf,
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+        /// Also write the learning curve (return statistics per weights version) as CSV.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Print the N-th episode's steps (0-based, over the files in name order).
+        #[arg(long)]
+        episode: Option<usize>,
+        /// Re-simulate every episode from its seed and actions and check every observation
+        /// and pose bit for bit; exits non-zero on any mismatch.
+        #[arg(long)]
+        verify: bool,
+        /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
+        #[arg(long, value_name = "OUT")]
+        repair: Option<PathBuf>,
     },
     /// Measure speed: `bench sim`, `bench policy`, `bench ipc`, `bench train`.
     Bench {
@@ -223,6 +253,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             envs,
             spawn,
             resume,
+            record,
+            rotate_mib,
             config,
             json,
         } => train::run(train::TrainArgs {
@@ -240,6 +272,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             envs_per_actor,
             spawn: spawn == "auto",
             resume,
+            record,
+            rotate_mib,
             config,
             json,
         }),
@@ -292,10 +326,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             actions,
             json,
         } => rollout::run(env, seed, actions, json),
+        Command::Replay {
+            path,
+            json,
+            stats,
+            episode,
+            verify,
+            repair,
+        } => replay::run(replay::ReplayArgs {
+            path,
+            json,
+            stats,
+            episode,
+            verify,
+            repair,
+        }),
     }
 }
 
 fn main() -> ExitCode {
+    // Output piped into `head` ends quietly, as in other command-line tools.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -31,6 +31,8 @@ pub struct TrainArgs {
     pub envs_per_actor: usize,
     pub spawn: bool,
     pub resume: bool,
+    pub record: String,
+    pub rotate_mib: u64,
     pub config: Option<PathBuf>,
     pub json: bool,
 }
@@ -109,11 +111,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let first_incarnation = s.start * wire::INCARNATIONS_PER_START;
     let mut collector = if r.actors == 0 {
         let parts = s.cfg.collect_threads.clamp(1, r.envs);
+        let env = s.kind.make();
         let groups = (0..parts)
             .map(|p| {
                 let (lo, hi) = (p * r.envs / parts, (p + 1) * r.envs / parts);
-                EnvGroup::restore(s.kind, r.seed, lo, &s.tracker.cursors[lo..hi])
-                    .map_err(|e| anyhow::anyhow!("cannot restore the envs: {e}"))
+                let mut g = EnvGroup::restore(s.kind, r.seed, lo, &s.tracker.cursors[lo..hi])
+                    .map_err(|e| anyhow::anyhow!("cannot restore the envs: {e}"))?;
+                // In-process collectors record as actors 0..parts would.
+                let rec = r.recorder(&s.dir, p as u32, first_incarnation, env.as_ref(), hi - lo)?;
+                if let Some(rec) = rec {
+                    g.set_recorder(rec);
+                }
+                Ok(g)
             })
             .collect::<anyhow::Result<_>>()?;
         Collector::InProcess(groups)
@@ -141,8 +150,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Collector::Actors(Box::new(p))
     };
     let result = train_loop(&mut s, &mut collector, args.json);
-    if let Collector::Actors(p) = &mut collector {
-        p.shutdown();
+    match &mut collector {
+        Collector::Actors(p) => p.shutdown(),
+        Collector::InProcess(groups) => {
+            for g in groups {
+                g.finish_recording()?;
+            }
+        }
     }
     result
 }
@@ -305,6 +319,10 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     anyhow::ensure!(envs >= 1, "--envs and --envs-per-actor must be at least 1");
     let steps = args.steps.unwrap_or(DEFAULT_STEPS);
     anyhow::ensure!(steps >= 1, "--steps must be at least 1");
+    args.record
+        .parse::<ganglion_common::record::RecordMode>()
+        .map_err(|e| anyhow::anyhow!("--record {e}"))?;
+    anyhow::ensure!(args.rotate_mib >= 1, "--rotate-mib must be at least 1");
     let dir = args
         .run_dir
         .clone()
@@ -328,6 +346,8 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
             envs,
             actors: args.actors,
             steps_per_env: cfg.steps_per_env(envs),
+            record: args.record.clone(),
+            rotate_mib: args.rotate_mib,
         },
         ppo: cfg,
     };

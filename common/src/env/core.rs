@@ -91,9 +91,7 @@ impl Core {
 
     /// The links a recording shows: every link carrying a body, except a fixed world.
     fn shown_links(&self) -> impl Iterator<Item = usize> + '_ {
-        let art = &self.robot.articulation;
-        (0..art.links.len())
-            .filter(move |&i| art.links[i].body.is_some() && (i > 0 || art.free_base))
+        self.robot.articulation.shown_links()
     }
 
     pub fn link_names(&self) -> Vec<String> {
@@ -157,6 +155,9 @@ macro_rules! env_common {
         }
         fn link_poses(&self, out: &mut Vec<Pose3>) {
             self.core.link_poses(out)
+        }
+        fn robot(&self) -> &crate::robot::Robot {
+            &self.core.robot
         }
     };
 }

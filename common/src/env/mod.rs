@@ -115,6 +115,12 @@ pub trait Env: Send {
     fn link_names(&self) -> Vec<String>;
     /// Every rigid link's pose, for recording.
     fn link_poses(&self, out: &mut Vec<Pose3>);
+    /// The robot being simulated.
+    fn robot(&self) -> &crate::robot::Robot;
+    /// A point the task aims at, shown in recordings (the pr2 target).
+    fn target(&self) -> Option<[f32; 3]> {
+        None
+    }
     /// The task's own progress measure: pr2, the end-to-target distance in metres;
     /// centipede, the front torso's x in metres.
     fn task_metric(&self) -> f32;

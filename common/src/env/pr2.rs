@@ -166,6 +166,10 @@ fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
 impl Env for Pr2Reach {
     env_common!();
 
+    fn target(&self) -> Option<[f32; 3]> {
+        Some(self.target)
+    }
+
     fn kind(&self) -> EnvKind {
         EnvKind::Pr2
     }

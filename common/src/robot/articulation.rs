@@ -48,6 +48,13 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 
 impl Articulation {
+    /// The links with a body of their own, which recordings show: every real link but a fixed
+    /// `world` root.
+    pub fn shown_links(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.links.len())
+            .filter(move |&i| self.links[i].body.is_some() && (i > 0 || self.free_base))
+    }
+
     /// Derives the links of `model`. The caller has checked that at most one free body exists.
     pub fn new(model: &Model) -> Self {
         let free_root = model.bodies.iter().position(|b| {

@@ -1,0 +1,132 @@
+//! Every episode to MCAP: what the actors (and `eval --record`) write, and how it is read back.
+//!
+//! An [`Recorder`] takes episodes from the stepping thread over a crossbeam channel and a
+//! writer thread encodes, compresses (zstd chunks) and writes them, so recording costs the
+//! stepping thread one copy per step. Files are
+//! `<dir>/actor-<id>-<incarnation>-<seq>.mcap`, rotated by size, never overwritten, flushed at
+//! every episode's end. Channels:
+//! - `/episode` (JSON): env, seed, actor, weights version, return, length, outcome, start and
+//!   end time;
+//! - `/step` (protobuf, [`Step`]): raw observation, unclipped action, reward, flags;
+//! - `/tf` (`foxglove.FrameTransforms`): every link's pose, frames `env<g>/<link>`;
+//! - `/scene` (`foxglove.SceneUpdate`): the link shapes and the pr2 target, once per episode.
+//!
+//! Time is simulated time: the file's clock advances one env step per group step and runs on
+//! across episodes and iterations, so log times are monotonic within a file.
+
+mod read;
+mod scene;
+mod step;
+mod writer;
+
+pub use read::{EpisodeRecord, FileScan, ReadError, repair, scan};
+pub use step::Step;
+pub use writer::{RecordError, Recorder, RecorderConfig};
+
+use crate::robot::Pose3;
+use serde::{Deserialize, Serialize};
+
+pub const TOPIC_EPISODE: &str = "/episode";
+pub const TOPIC_STEP: &str = "/step";
+pub const TOPIC_TF: &str = "/tf";
+pub const TOPIC_SCENE: &str = "/scene";
+/// Metadata record name holding the run's config and the ganglion version.
+pub const METADATA_NAME: &str = "ganglion";
+/// Default size at which a file is closed and the next one begun.
+pub const DEFAULT_ROTATE_BYTES: u64 = 256 << 20;
+
+/// Which episodes to record.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RecordMode {
+    None,
+    All,
+    /// Every n-th episode of each recorder.
+    Every(u64),
+}
+
+impl std::str::FromStr for RecordMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(RecordMode::None),
+            "all" => Ok(RecordMode::All),
+            _ => match s.strip_prefix("every=").map(str::parse::<u64>) {
+                Some(Ok(n)) if n >= 1 => Ok(RecordMode::Every(n)),
+                _ => Err(format!("{s:?}: expected all, none or every=N with N ≥ 1")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for RecordMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecordMode::None => write!(f, "none"),
+            RecordMode::All => write!(f, "all"),
+            RecordMode::Every(n) => write!(f, "every={n}"),
+        }
+    }
+}
+
+/// How an episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Terminated,
+    Truncated,
+    Diverged,
+}
+
+/// The `/episode` message, written when an episode ends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeInfo {
+    /// Sequence number within the file; `/step` messages carry it.
+    pub episode: u32,
+    pub env_kind: String,
+    /// Global env index.
+    pub env: u32,
+    pub seed: u64,
+    pub actor: u32,
+    pub incarnation: u32,
+    pub weights_version: u64,
+    /// Sum of the raw rewards.
+    pub ret: f64,
+    pub length: u32,
+    pub outcome: Outcome,
+    /// Log time of the first and the last step, ns.
+    pub start_ns: u64,
+    pub end_ns: u64,
+}
+
+pub const EPISODE_SCHEMA: &str = r#"{"type":"object","properties":{"episode":{"type":"integer"},"env_kind":{"type":"string"},"env":{"type":"integer"},"seed":{"type":"integer"},"actor":{"type":"integer"},"incarnation":{"type":"integer"},"weights_version":{"type":"integer"},"ret":{"type":"number"},"length":{"type":"integer"},"outcome":{"type":"string","enum":["terminated","truncated","diverged"]},"start_ns":{"type":"integer"},"end_ns":{"type":"integer"}}}"#;
+
+/// What the stepping thread hands the writer thread.
+pub(crate) enum Event {
+    Begin {
+        local: usize,
+        env: u32,
+        seed: u64,
+        weights_version: u64,
+        t_ns: u64,
+        scene: foxglove::messages::SceneUpdate,
+    },
+    Step {
+        local: usize,
+        t_ns: u64,
+        obs: Vec<f32>,
+        action: Vec<f32>,
+        reward: f32,
+        flags: [bool; 3],
+        poses: Vec<Pose3>,
+    },
+    End {
+        local: usize,
+        t_ns: u64,
+    },
+}
+
+/// ns per env step (frame skip × physics dt).
+pub fn step_ns(dt_env_s: f64) -> u64 {
+    (dt_env_s * 1e9).round() as u64
+}
