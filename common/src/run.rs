@@ -82,6 +82,7 @@ impl RunSection {
         }
         let cfg = crate::record::RecorderConfig {
             dir: dir.join("episodes"),
+            prefix: "actor",
             actor,
             incarnation,
             mode,

@@ -5,6 +5,7 @@ use anyhow::Context;
 use ganglion_common::checkpoint;
 use ganglion_common::env::EnvKind;
 use ganglion_common::policy::Policy;
+use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
 use ganglion_common::rng::derive_seed;
 use serde_json::json;
 use std::path::Path;
@@ -23,7 +24,13 @@ struct Episode {
     metric: f64,
 }
 
-pub fn run(path: &Path, episodes: usize, seed: u64, as_json: bool) -> anyhow::Result<()> {
+pub fn run(
+    path: &Path,
+    episodes: usize,
+    seed: u64,
+    record: Option<&Path>,
+    as_json: bool,
+) -> anyhow::Result<()> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
     let meta = checkpoint::read_meta(path)?;
     let run = RunFile::from_toml(
@@ -42,15 +49,56 @@ pub fn run(path: &Path, episodes: usize, seed: u64, as_json: bool) -> anyhow::Re
     let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
         .with_context(|| "cannot evaluate")?;
     let norm = run.ppo.normaliser(&ck.obs_stats);
+    let mut rec = match record {
+        Some(dir) => Some(Recorder::new(
+            RecorderConfig {
+                dir: dir.to_path_buf(),
+                prefix: "eval",
+                actor: 0,
+                incarnation: 0,
+                mode: RecordMode::All,
+                rotate_bytes: DEFAULT_ROTATE_BYTES,
+                run_config: meta.config.clone(),
+            },
+            probe.as_ref(),
+            BATCH,
+        )?),
+        None => None,
+    };
     let mut results = Vec::with_capacity(episodes);
     let mut next = 0usize;
+    let version = ck.meta.iteration;
     while next < episodes {
         let n = BATCH.min(episodes - next);
-        results.extend(run_batch(kind, &policy, &ck.params, &norm, seed, next, n));
+        let batch = Batch {
+            seed,
+            first: next,
+            n,
+            version,
+        };
+        results.extend(run_batch(
+            kind,
+            &policy,
+            &ck.params,
+            &norm,
+            batch,
+            rec.as_mut(),
+        ));
         next += n;
+    }
+    if let Some(r) = rec.as_mut() {
+        r.finish()?;
     }
     report(kind, &results, path, as_json);
     Ok(())
+}
+
+/// Episodes `first..first + n` of the evaluation seeded `seed`, with weights `version`.
+struct Batch {
+    seed: u64,
+    first: usize,
+    n: usize,
+    version: u64,
 }
 
 fn run_batch(
@@ -58,15 +106,19 @@ fn run_batch(
     policy: &Policy,
     params: &[f32],
     norm: &ganglion_common::norm::Normaliser,
-    seed: u64,
-    first: usize,
-    n: usize,
+    b: Batch,
+    mut rec: Option<&mut Recorder>,
 ) -> Vec<Episode> {
+    let (first, n) = (b.first, b.n);
     let mut envs: Vec<_> = (0..n).map(|_| kind.make()).collect();
     let mut start_metric = vec![0.0f64; n];
     for (i, e) in envs.iter_mut().enumerate() {
-        e.reset(derive_seed(seed, &[STREAM_EVAL, (first + i) as u64]));
+        let s = derive_seed(b.seed, &[STREAM_EVAL, (first + i) as u64]);
+        e.reset(s);
         start_metric[i] = e.task_metric() as f64;
+        if let Some(r) = rec.as_deref_mut() {
+            r.begin(i, (first + i) as u32, s, b.version, e.as_ref());
+        }
     }
     let a = policy.n_act;
     let mut out: Vec<Option<Episode>> = (0..n).map(|_| None).collect();
@@ -76,9 +128,12 @@ fn run_batch(
         let raw: Vec<f32> = live.iter().flat_map(|&i| envs[i].obs().to_vec()).collect();
         let mu = policy.mean(params, &norm.apply_vec(&raw), live.len());
         for (j, &i) in live.iter().enumerate() {
-            let o = envs[i]
-                .step(&mu[j * a..(j + 1) * a])
-                .expect("policy means are finite");
+            let act = &mu[j * a..(j + 1) * a];
+            let pre = rec.as_deref().and_then(|r| r.capture(i, envs[i].as_ref()));
+            let o = envs[i].step(act).expect("policy means are finite");
+            if let Some(r) = rec.as_deref_mut() {
+                r.step(i, pre, act, &o);
+            }
             rets[i] += o.reward as f64;
             if o.done() {
                 let len = envs[i].t();
@@ -95,6 +150,9 @@ fn run_batch(
                     metric,
                 });
             }
+        }
+        if let Some(r) = rec.as_deref_mut() {
+            r.tick();
         }
     }
     out.into_iter().map(|e| e.expect("finished")).collect()

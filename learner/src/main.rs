@@ -98,6 +98,9 @@ enum Command {
         /// Seed of the evaluation episodes (distinct from every training stream).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Record every evaluation episode to MCAP files in this folder (eval-*.mcap).
+        #[arg(long, value_name = "DIR")]
+        record: Option<PathBuf>,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -281,8 +284,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             checkpoint,
             episodes,
             seed,
+            record,
             json,
-        } => eval::run(&checkpoint, episodes, seed, json),
+        } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
         Command::Describe {
             env,
             policy,

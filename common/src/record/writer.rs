@@ -29,6 +29,8 @@ pub enum RecordError {
 pub struct RecorderConfig {
     /// The `episodes/` folder.
     pub dir: PathBuf,
+    /// File name prefix: `actor` for training collectors, `eval` for `eval --record`.
+    pub prefix: &'static str,
     pub actor: u32,
     pub incarnation: u32,
     pub mode: RecordMode,
@@ -340,13 +342,13 @@ impl Files {
         Ok(self.open.len() - 1)
     }
 
-    /// A new file `actor-<id>-<incarnation>-<seq>.mcap`, never one that exists.
+    /// A new file `<prefix>-<id>-<incarnation>-<seq>.mcap`, never one that exists.
     fn create(&mut self) -> Result<OpenFile, RecordError> {
         let c = &self.cfg;
         let (path, file) = loop {
             let path = c.dir.join(format!(
-                "actor-{}-{}-{:04}.mcap",
-                c.actor, c.incarnation, self.next_seq
+                "{}-{}-{}-{:04}.mcap",
+                c.prefix, c.actor, c.incarnation, self.next_seq
             ));
             self.next_seq += 1;
             match File::create_new(&path) {
