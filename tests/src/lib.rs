@@ -4,7 +4,8 @@
 //! this crate's test executables, in the same target profile folder; [`bin`] finds them there.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 /// Path of a workspace binary built by the same cargo invocation as this test.
 pub fn bin(name: &str) -> PathBuf {
@@ -140,5 +141,96 @@ pub fn signal(pid: u32, sig: i32) {
     // SAFETY: kill(2) with a pid and signal number.
     unsafe {
         libc::kill(pid as i32, sig);
+    }
+}
+
+/// `train` on pr2 individual k=4, seed 5, in `dir`, under prefix `p`; asserts success.
+pub fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
+    let out = p
+        .learner()
+        .args([
+            "train",
+            "--env",
+            "pr2",
+            "--policy",
+            "individual",
+            "--feature-dim",
+            "4",
+        ])
+        .args([
+            "--seed",
+            "5",
+            "--run-dir",
+            &dir.display().to_string(),
+            "--json",
+        ])
+        .args(extra)
+        .output()
+        .expect("learner starts");
+    assert!(
+        out.status.success(),
+        "train {extra:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// As [`train`], started in the background with piped output.
+pub fn spawn_train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Child {
+    p.learner()
+        .args([
+            "train",
+            "--env",
+            "pr2",
+            "--policy",
+            "individual",
+            "--feature-dim",
+            "4",
+        ])
+        .args([
+            "--seed",
+            "5",
+            "--run-dir",
+            &dir.display().to_string(),
+            "--json",
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("learner starts")
+}
+
+/// The final checkpoint named by a `train --json` output.
+pub fn checkpoint(out: &Output) -> PathBuf {
+    PathBuf::from(last_json(out)["checkpoint"].as_str().expect("checkpoint"))
+}
+
+/// Waits until `pid` has `n` live children and returns them.
+pub fn wait_children(pid: u32, n: usize) -> Vec<u32> {
+    let t0 = Instant::now();
+    loop {
+        let c: Vec<u32> = children(pid).into_iter().filter(|c| alive(*c)).collect();
+        if c.len() >= n {
+            return c;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no {n} actors under the learner"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Waits until the run's metrics.csv has `n` iterations.
+pub fn wait_iterations(dir: &Path, n: usize) {
+    let t0 = Instant::now();
+    while std::fs::read_to_string(dir.join("metrics.csv")).map_or(0, |m| m.lines().count()) < n + 1
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        std::thread::sleep(Duration::from_millis(50));
     }
 }

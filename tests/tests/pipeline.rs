@@ -4,98 +4,12 @@
 
 use ganglion_common::rollout::RolloutShape;
 use ganglion_common::wire::{self, RolloutHeader};
-use ganglion_tests::{IoxPrefix, alive, children, last_json, same_tensors, signal, tmp};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Output, Stdio};
+use ganglion_tests::{
+    IoxPrefix, alive, checkpoint, last_json, same_tensors, signal, spawn_train, tmp, train,
+    wait_children, wait_iterations,
+};
+use std::path::Path;
 use std::time::{Duration, Instant};
-
-fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
-    let out = p
-        .learner()
-        .args([
-            "train",
-            "--env",
-            "pr2",
-            "--policy",
-            "individual",
-            "--feature-dim",
-            "4",
-        ])
-        .args([
-            "--seed",
-            "5",
-            "--run-dir",
-            &dir.display().to_string(),
-            "--json",
-        ])
-        .args(extra)
-        .output()
-        .expect("learner starts");
-    assert!(
-        out.status.success(),
-        "train {extra:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn spawn_train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Child {
-    p.learner()
-        .args([
-            "train",
-            "--env",
-            "pr2",
-            "--policy",
-            "individual",
-            "--feature-dim",
-            "4",
-        ])
-        .args([
-            "--seed",
-            "5",
-            "--run-dir",
-            &dir.display().to_string(),
-            "--json",
-        ])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("learner starts")
-}
-
-fn checkpoint(out: &Output) -> PathBuf {
-    PathBuf::from(last_json(out)["checkpoint"].as_str().expect("checkpoint"))
-}
-
-/// Waits until `pid` has `n` live children and returns them.
-fn wait_children(pid: u32, n: usize) -> Vec<u32> {
-    let t0 = Instant::now();
-    loop {
-        let c: Vec<u32> = children(pid).into_iter().filter(|c| alive(*c)).collect();
-        if c.len() >= n {
-            return c;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "no {n} actors under the learner"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-/// Waits until the run's metrics.csv has `n` iterations.
-fn wait_iterations(dir: &Path, n: usize) {
-    let t0 = Instant::now();
-    while std::fs::read_to_string(dir.join("metrics.csv")).map_or(0, |m| m.lines().count()) < n + 1
-    {
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "the run made no progress"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
 
 fn mean_returns(dir: &Path) -> Vec<f64> {
     let m = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics");

@@ -115,9 +115,9 @@ pub fn scene(robot: &Robot, env: u32, target: Option<[f32; 3]>, t_ns: u64) -> Sc
                             }),
                             bottom_scale: 1.0,
                             top_scale: 1.0,
-                            color: c.clone(),
+                            color: c,
                         });
-                        spheres.push(sphere(a, radius, c.clone()));
+                        spheres.push(sphere(a, radius, c));
                         spheres.push(sphere(b, radius, c));
                     }
                     Shape::Plane => {}
@@ -212,8 +212,8 @@ pub fn poses_of(tf: &FrameTransforms, env: u32) -> Vec<Pose3> {
         .iter()
         .filter(|t| t.parent_frame_id == frame)
         .map(|t| {
-            let p = t.translation.clone().unwrap_or_default();
-            let r = t.rotation.clone().unwrap_or_default();
+            let p = t.translation.unwrap_or_default();
+            let r = t.rotation.unwrap_or_default();
             Pose3 {
                 pos: [p.x as f32, p.y as f32, p.z as f32],
                 rot: [r.x as f32, r.y as f32, r.z as f32, r.w as f32],

@@ -52,7 +52,7 @@ fn floats(wire: u64, buf: &mut &[u8], out: &mut Vec<f32>) -> Result<(), DecodeEr
         5 => out.push(fixed32(buf)?),
         2 => {
             let n = varint(buf)? as usize;
-            if buf.len() < n || n % 4 != 0 {
+            if buf.len() < n || !n.is_multiple_of(4) {
                 return Err(DecodeError("bad packed floats"));
             }
             let (mut packed, rest) = buf.split_at(n);
