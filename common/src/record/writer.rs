@@ -366,6 +366,8 @@ impl Files {
         let err = io_err(&p2);
         let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: the writer threads share the two cores with the stepping threads.
+            .compression_level(1)
             .chunk_size(Some(256 * 1024))
             .compression_threads(0)
             .create(BufWriter::new(file))
