@@ -7,6 +7,7 @@ mod bench;
 mod config;
 mod describe;
 mod eval;
+mod experiment;
 mod pipeline;
 mod ppo;
 mod progress;
@@ -145,6 +146,34 @@ enum Command {
         /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
         #[arg(long, value_name = "OUT")]
         repair: Option<PathBuf>,
+    },
+    /// Run the paper's sweep (every k × seed × {mlp, nervenet, individual --head mlp,
+    /// individual}) through the normal pipeline, resumably, then write its report.
+    Experiment {
+        /// paper-pr2, paper-centipede, or mini (2 dims, 4096 steps: a smoke test).
+        #[arg(long)]
+        preset: String,
+        /// Feature dims, comma-separated [default: 64,32,16,8,4,2; mini: 4,2].
+        #[arg(long, value_delimiter = ',')]
+        dims: Option<Vec<usize>>,
+        /// Seeds per (policy, k).
+        #[arg(long, default_value_t = 1)]
+        seeds: usize,
+        /// Env steps per run [default: 1000000; mini: 4096].
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Sweep folder; running the same command again resumes it [default:
+        /// recordings/experiment-<preset>].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Actor processes per run.
+        #[arg(long, default_value_t = 2)]
+        actors: usize,
+    },
+    /// Rebuild a sweep's report.md, results.csv and curves.csv from its folder.
+    Report {
+        /// The sweep folder (`experiment --out`).
+        dir: PathBuf,
     },
     /// Measure speed: `bench sim`, `bench policy`, `bench ipc`, `bench train`.
     Bench {
@@ -330,6 +359,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             actions,
             json,
         } => rollout::run(env, seed, actions, json),
+        Command::Experiment {
+            preset,
+            dims,
+            seeds,
+            steps,
+            out,
+            actors,
+        } => experiment::experiment(experiment::ExperimentArgs {
+            preset,
+            dims,
+            seeds,
+            steps,
+            out,
+            actors,
+        }),
+        Command::Report { dir } => experiment::report(&dir),
         Command::Replay {
             path,
             json,

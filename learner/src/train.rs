@@ -94,6 +94,16 @@ impl Collector {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     signals::install();
+    // Started by `experiment`: die (checkpointing, as on Ctrl-C) when it does.
+    if let Some(ppid) = std::env::var("GANGLION_SWEEP_PID")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        anyhow::ensure!(
+            signals::die_with_parent(ppid),
+            "the sweep that started this run is gone"
+        );
+    }
     let mut s = if args.resume {
         resume(&args)?
     } else {

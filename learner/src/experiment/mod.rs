@@ -1,0 +1,367 @@
+//! `experiment`: the paper's sweeps as one resumable command, and `report`.
+//!
+//! For every seed, k and policy variant it runs `train` (through the normal actor/learner
+//! pipeline, recordings off), then `eval` and `describe`, with binaries copied into the sweep
+//! folder so a rebuild never swaps them mid-sweep. A run with a `result.json` is finished and
+//! skipped; a run folder without one is resumed from its newest checkpoint. Each run's wall and
+//! CPU time (learner and actors, from `getrusage`) are summed across resumes in `time.json`.
+
+mod report;
+
+pub use report::report;
+
+use anyhow::Context;
+use ganglion_common::env::EnvKind;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+pub struct ExperimentArgs {
+    pub preset: String,
+    pub dims: Option<Vec<usize>>,
+    pub seeds: usize,
+    pub steps: Option<u64>,
+    pub out: Option<PathBuf>,
+    pub actors: usize,
+}
+
+/// A named sweep: its task, dims, length and evaluation.
+struct Preset {
+    env: EnvKind,
+    dims: Vec<usize>,
+    steps: u64,
+    eval_episodes: usize,
+}
+
+fn preset(name: &str) -> anyhow::Result<Preset> {
+    let paper = |env| Preset {
+        env,
+        dims: vec![64, 32, 16, 8, 4, 2],
+        steps: 1_000_000,
+        eval_episodes: 100,
+    };
+    Ok(match name {
+        "paper-pr2" => paper(EnvKind::Pr2),
+        "paper-centipede" => paper(EnvKind::Centipede),
+        // A miniature for CI: two dims, two iterations per run.
+        "mini" => Preset {
+            env: EnvKind::Pr2,
+            dims: vec![4, 2],
+            steps: 4096,
+            eval_episodes: 4,
+        },
+        other => anyhow::bail!("--preset {other}: expected paper-pr2, paper-centipede or mini"),
+    })
+}
+
+/// The four policies of every k: (name, --policy, --head).
+pub const VARIANTS: [(&str, &str, &str); 4] = [
+    ("mlp", "mlp", "linear"),
+    ("nervenet", "nervenet", "linear"),
+    ("individual-mlp-head", "individual", "mlp"),
+    ("individual", "individual", "linear"),
+];
+
+/// One run of the sweep.
+struct Run {
+    name: String,
+    variant: usize,
+    k: usize,
+    seed: u64,
+}
+
+fn runs(dims: &[usize], seeds: usize) -> Vec<Run> {
+    let mut out = Vec::new();
+    for seed in 1..=seeds as u64 {
+        for &k in dims {
+            for (variant, (name, _, _)) in VARIANTS.iter().enumerate() {
+                out.push(Run {
+                    name: format!("{name}-k{k}-s{seed}"),
+                    variant,
+                    k,
+                    seed,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// CPU seconds (user + system) of this process's waited-for descendants so far.
+pub fn children_cpu_s() -> f64 {
+    // SAFETY: getrusage fills the struct we pass.
+    let ru = unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru);
+        ru
+    };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
+}
+
+fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_vec_pretty(v)?)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn read_json(path: &Path) -> Option<Value> {
+    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+}
+
+/// Copies the learner and actor binaries into `out/bin` once; later starts reuse them.
+fn pinned_binaries(out: &Path) -> anyhow::Result<(PathBuf, PathBuf)> {
+    let bin = out.join("bin");
+    std::fs::create_dir_all(&bin).with_context(|| format!("cannot create {}", bin.display()))?;
+    let (learner, actor) = (bin.join("ganglion-learner"), bin.join("ganglion-actor"));
+    if !learner.exists() || !actor.exists() {
+        let exe = std::env::current_exe()?;
+        let actor_src = crate::supervisor::actor_bin()?;
+        for (src, dst) in [(&exe, &learner), (&actor_src, &actor)] {
+            let tmp = dst.with_extension("tmp");
+            std::fs::copy(src, &tmp)
+                .and_then(|_| std::fs::rename(&tmp, dst))
+                .with_context(|| format!("cannot copy {} to {}", src.display(), dst.display()))?;
+        }
+    }
+    Ok((learner, actor))
+}
+
+fn last_json_line(out: &[u8]) -> Option<Value> {
+    String::from_utf8_lossy(out)
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str(l).ok())
+}
+
+/// Runs `bin args…` with the sweep's actor binary; its stderr goes to the terminal.
+fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Result<Value> {
+    let out = Command::new(bin)
+        .args(args)
+        .env("GANGLION_ACTOR_BIN", actor)
+        .env("GANGLION_SWEEP_PID", std::process::id().to_string())
+        .stderr(Stdio::inherit())
+        .output()
+        .with_context(|| format!("cannot start {}", bin.display()))?;
+    anyhow::ensure!(out.status.success(), "{what} failed ({})", out.status);
+    last_json_line(&out.stdout).with_context(|| format!("{what} printed no JSON summary"))
+}
+
+pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
+    let p = preset(&a.preset)?;
+    let dims = a.dims.clone().unwrap_or_else(|| p.dims.clone());
+    anyhow::ensure!(
+        !dims.is_empty() && dims.iter().all(|k| *k >= 1),
+        "--dims must list feature dims ≥ 1"
+    );
+    anyhow::ensure!(a.seeds >= 1, "--seeds must be at least 1");
+    let steps = a.steps.unwrap_or(p.steps);
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("recordings").join(format!("experiment-{}", a.preset)));
+    std::fs::create_dir_all(out.join("runs"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let sweep = json!({
+        "preset": a.preset, "env": p.env.name(), "dims": dims, "seeds": a.seeds, "steps": steps,
+        "actors": a.actors, "eval_episodes": p.eval_episodes,
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "git_revision": git_revision(), "machine": machine(), "ganglion_version": ganglion_common::VERSION,
+    });
+    match read_json(&out.join("sweep.json")) {
+        Some(old) => anyhow::ensure!(
+            old["preset"] == sweep["preset"]
+                && old["dims"] == sweep["dims"]
+                && old["steps"] == sweep["steps"]
+                && old["seeds"] == sweep["seeds"],
+            "{} holds another sweep ({} dims {} steps {}); pick another --out",
+            out.display(),
+            old["preset"],
+            old["dims"],
+            old["steps"]
+        ),
+        None => write_json(&out.join("sweep.json"), &sweep)?,
+    }
+    let (learner, actor) = pinned_binaries(&out)?;
+    let all = runs(&dims, a.seeds);
+    let t0 = Instant::now();
+    let mut done_now = 0usize;
+    for (i, run) in all.iter().enumerate() {
+        let dir = out.join("runs").join(&run.name);
+        if dir.join("result.json").exists() {
+            continue;
+        }
+        let remaining = all
+            .iter()
+            .filter(|r| !out.join("runs").join(&r.name).join("result.json").exists())
+            .count();
+        let eta = if done_now > 0 {
+            format!(
+                ", about {:.0} min left",
+                t0.elapsed().as_secs_f64() / done_now as f64 * remaining as f64 / 60.0
+            )
+        } else {
+            String::new()
+        };
+        eprintln!(
+            "[{}/{}] {} ({remaining} runs to go{eta})",
+            i + 1,
+            all.len(),
+            run.name
+        );
+        one_run(&p, run, steps, a.actors, &dir, (&learner, &actor))?;
+        done_now += 1;
+    }
+    eprintln!("all {} runs finished; writing the report", all.len());
+    report(&out)
+}
+
+fn one_run(
+    p: &Preset,
+    run: &Run,
+    steps: u64,
+    actors: usize,
+    dir: &Path,
+    bins: (&Path, &Path),
+) -> anyhow::Result<()> {
+    let (_, policy, head) = VARIANTS[run.variant];
+    let d = dir.display().to_string();
+    if dir.exists() {
+        wait_for_lock(dir)?;
+    }
+    let train_args: Vec<String> = if dir.join("config.toml").exists() {
+        ["train", "--resume", "--run-dir", &d, "--json"]
+            .map(String::from)
+            .to_vec()
+    } else {
+        let (k, s, seed, a) = (
+            run.k.to_string(),
+            steps.to_string(),
+            run.seed.to_string(),
+            actors.to_string(),
+        );
+        [
+            "train",
+            "--env",
+            p.env.name(),
+            "--policy",
+            policy,
+            "--feature-dim",
+            &k,
+            "--head",
+            head,
+            "--steps",
+            &s,
+            "--seed",
+            &seed,
+            "--actors",
+            &a,
+            "--record",
+            "none",
+            "--run-dir",
+            &d,
+            "--json",
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let (cpu0, wall0) = (children_cpu_s(), Instant::now());
+    let trained = run_json(bins.0, bins.1, &train_args, &format!("train {}", run.name));
+    // Time is summed across resumes, including a start that failed.
+    let mut time = read_json(&dir.join("time.json"))
+        .unwrap_or(json!({"wall_s": 0.0, "cpu_s": 0.0, "starts": 0}));
+    time["wall_s"] = json!(time["wall_s"].as_f64().unwrap_or(0.0) + wall0.elapsed().as_secs_f64());
+    time["cpu_s"] = json!(time["cpu_s"].as_f64().unwrap_or(0.0) + children_cpu_s() - cpu0);
+    time["starts"] = json!(time["starts"].as_u64().unwrap_or(0) + 1);
+    if dir.exists() {
+        write_json(&dir.join("time.json"), &time)?;
+    }
+    let trained = trained?;
+    anyhow::ensure!(
+        trained["interrupted"] != true,
+        "train {} was interrupted; run the experiment again to resume",
+        run.name
+    );
+    let ck = trained["checkpoint"]
+        .as_str()
+        .context("train gave no checkpoint")?
+        .to_string();
+    let eval_args = [
+        "eval",
+        "--checkpoint",
+        &ck,
+        "--episodes",
+        &p.eval_episodes.to_string(),
+        "--seed",
+        "12345",
+        "--json",
+    ]
+    .map(String::from)
+    .to_vec();
+    let eval = run_json(bins.0, bins.1, &eval_args, &format!("eval {}", run.name))?;
+    let describe_args = [
+        "describe",
+        "--env",
+        p.env.name(),
+        "--policy",
+        policy,
+        "--feature-dim",
+        &run.k.to_string(),
+        "--head",
+        head,
+        "--json",
+    ]
+    .map(String::from)
+    .to_vec();
+    let described = run_json(bins.0, bins.1, &describe_args, "describe")?;
+    let result = json!({
+        "name": run.name, "variant": VARIANTS[run.variant].0, "env": p.env.name(), "policy": policy, "head": head,
+        "k": run.k, "seed": run.seed, "steps": trained["steps"], "wall_s": time["wall_s"], "cpu_s": time["cpu_s"],
+        "starts": time["starts"], "train": trained, "eval": eval, "params": described["params"],
+    });
+    write_json(&dir.join("result.json"), &result)
+}
+
+/// The revision of the source tree the running binary was built in.
+/// Waits up to 10 s for a learner of an earlier, killed sweep to checkpoint and release `dir`.
+fn wait_for_lock(dir: &Path) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    loop {
+        match crate::run::lock(dir) {
+            Ok(_) => return Ok(()),
+            Err(e) if t0.elapsed() > std::time::Duration::from_secs(10) => return Err(e),
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(200)),
+        }
+    }
+}
+
+fn git_revision() -> String {
+    let here = std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_default();
+    Command::new("git")
+        .arg("-C")
+        .arg(here)
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{cores} cores, {cpu}")
+}

@@ -1,0 +1,311 @@
+//! `report DIR`: the sweep's report, rebuilt from its folder without retraining: `report.md`
+//! with `results.csv` and `curves.csv` beside it.
+
+use super::VARIANTS;
+use anyhow::Context;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The paper's 1M-step training times in minutes (Tables 1 and 2): nervenet, mlp, ours.
+fn paper_minutes(env: &str, variant: &str) -> Option<f64> {
+    let t = match env {
+        "pr2" => [43.88, 35.87, 24.96],
+        "centipede" => [72.61, 39.19, 28.95],
+        _ => return None,
+    };
+    match variant {
+        "nervenet" => Some(t[0]),
+        "mlp" => Some(t[1]),
+        "individual" => Some(t[2]),
+        _ => None,
+    }
+}
+
+/// The task's eval measure and whether lower is better.
+fn metric(env: &str) -> (&'static str, bool) {
+    if env == "pr2" {
+        ("mean_final_distance", true)
+    } else {
+        ("mean_forward_speed", false)
+    }
+}
+
+struct Row {
+    r: Value,
+    curve: Vec<(u64, f64)>,
+}
+
+fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
+    let sweep: Value = serde_json::from_slice(
+        &std::fs::read(dir.join("sweep.json"))
+            .with_context(|| format!("{}: not a sweep folder (no sweep.json)", dir.display()))?,
+    )
+    .with_context(|| format!("{}: sweep.json", dir.display()))?;
+    let mut rows = Vec::new();
+    let runs = dir.join("runs");
+    let mut names: Vec<_> = std::fs::read_dir(&runs)
+        .with_context(|| format!("cannot read {}", runs.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    names.sort();
+    for run in names {
+        let Ok(bytes) = std::fs::read(run.join("result.json")) else {
+            continue;
+        };
+        let r: Value = serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: result.json", run.display()))?;
+        let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap_or_default();
+        let curve = metrics
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                Some((
+                    f.first()?.parse().ok()?,
+                    f.get(5)?.parse::<f64>().ok().filter(|x| x.is_finite())?,
+                ))
+            })
+            .collect();
+        rows.push(Row { r, curve });
+    }
+    Ok((sweep, rows))
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+pub fn report(dir: &Path) -> anyhow::Result<()> {
+    let (sweep, rows) = load(dir)?;
+    anyhow::ensure!(!rows.is_empty(), "{}: no finished runs yet", dir.display());
+    let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
+    let (mkey, lower) = metric(&env);
+    // results.csv
+    let mut csv = String::from(
+        "name,variant,k,seed,steps,wall_s,cpu_s,policy_total,total,encoder,propagation,heads,log_std,value,mean_return,metric\n",
+    );
+    for Row { r, .. } in &rows {
+        let p = &r["params"];
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{}",
+            r["name"].as_str().unwrap_or(""),
+            r["variant"].as_str().unwrap_or(""),
+            r["k"],
+            r["seed"],
+            r["steps"],
+            f(&r["wall_s"]),
+            f(&r["cpu_s"]),
+            p["policy_total"],
+            p["total"],
+            p["encoder"],
+            p["propagation"],
+            p["heads"],
+            p["log_std"],
+            p["value"],
+            f(&r["eval"]["mean_return"]),
+            f(&r["eval"][mkey])
+        );
+    }
+    std::fs::write(dir.join("results.csv"), &csv)
+        .with_context(|| format!("cannot write {}", dir.join("results.csv").display()))?;
+    // curves.csv: mean, min and max over seeds of the per-iteration mean return.
+    let mut curves: BTreeMap<(String, u64, u64), Vec<f64>> = BTreeMap::new();
+    for Row { r, curve } in &rows {
+        for (step, ret) in curve {
+            curves
+                .entry((
+                    r["variant"].as_str().unwrap_or("").into(),
+                    r["k"].as_u64().unwrap_or(0),
+                    *step,
+                ))
+                .or_default()
+                .push(*ret);
+        }
+    }
+    let mut c = String::from("variant,k,step,seeds,mean_return,min_return,max_return\n");
+    for ((v, k, step), xs) in &curves {
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let (lo, hi) = xs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
+        let _ = writeln!(c, "{v},{k},{step},{},{mean},{lo},{hi}", xs.len());
+    }
+    std::fs::write(dir.join("curves.csv"), c)?;
+    // Mean over seeds per (variant, k).
+    let mut by: BTreeMap<(String, u64), Vec<&Value>> = BTreeMap::new();
+    for Row { r, .. } in &rows {
+        by.entry((
+            r["variant"].as_str().unwrap_or("").into(),
+            r["k"].as_u64().unwrap_or(0),
+        ))
+        .or_default()
+        .push(r);
+    }
+    let md = markdown(&sweep, &env, mkey, lower, &by);
+    std::fs::write(dir.join("report.md"), md)
+        .with_context(|| format!("cannot write {}", dir.join("report.md").display()))?;
+    println!("{}", dir.join("report.md").display());
+    Ok(())
+}
+
+type By<'a> = BTreeMap<(String, u64), Vec<&'a Value>>;
+
+/// The mean of `g` over the seeds' results `rs`.
+fn mean_of(rs: &[&Value], g: impl Fn(&Value) -> f64) -> f64 {
+    rs.iter().map(|r| g(r)).sum::<f64>() / rs.len() as f64
+}
+
+fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> String {
+    let mut s = String::new();
+    let ks: Vec<u64> = {
+        let mut v: Vec<u64> = by.keys().map(|(_, k)| *k).collect();
+        v.sort_unstable_by(|a, b| b.cmp(a));
+        v.dedup();
+        v
+    };
+    let _ = writeln!(s, "# {} sweep\n", sweep["preset"].as_str().unwrap_or("?"));
+    let _ = writeln!(
+        s,
+        "- machine: {}\n- command: `{}`\n- git revision: `{}`\n- {} steps per run, dims {}, {} seed(s), {} actors; eval: {} fresh episodes, seed 12345\n",
+        sweep["machine"].as_str().unwrap_or("?"),
+        sweep["command"].as_str().unwrap_or("?"),
+        sweep["git_revision"].as_str().unwrap_or("?"),
+        sweep["steps"],
+        sweep["dims"],
+        sweep["seeds"],
+        sweep["actors"],
+        sweep["eval_episodes"]
+    );
+    let better = if lower {
+        "lower is better"
+    } else {
+        "higher is better"
+    };
+    let _ = writeln!(
+        s,
+        "## Feature reduction: final `{mkey}` by k ({better}; mean over seeds)\n"
+    );
+    let _ = write!(s, "| policy |");
+    for k in &ks {
+        let _ = write!(s, " k={k} |");
+    }
+    let _ = writeln!(s, "\n|---|{}", "---|".repeat(ks.len()));
+    for (v, _, _) in VARIANTS {
+        let _ = write!(s, "| {v} |");
+        for k in &ks {
+            match by.get(&(v.to_string(), *k)) {
+                Some(rs) => {
+                    let _ = write!(s, " {:.4} |", mean_of(rs, |r| f(&r["eval"][mkey])));
+                }
+                None => {
+                    let _ = write!(s, " — |");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(
+        s,
+        "\nLearning curves (mean, min and max over seeds of each iteration's mean return): `curves.csv`.\n"
+    );
+    let _ = writeln!(s, "## The paper's table: parameters, time and result\n");
+    let _ = writeln!(
+        s,
+        "We count every trainable parameter: `policy_total` is the policy without the value net; the action model is the per-joint heads alone (A_u, or the shared output MLP of nervenet). The paper does not define its count.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| policy | k | encoder | propagation | heads (action model) | log-std | policy_total | value | wall min / 1M | CPU min / 1M | paper min | {mkey} |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for ((v, k), rs) in by {
+        let r = rs[0];
+        let p = &r["params"];
+        let per_m = 1e6 / f(&r["steps"]).max(1.0);
+        let paper = if *k == 64 || v == "individual" {
+            paper_minutes(env, v).map_or("—".into(), |m| format!("{m:.2}"))
+        } else {
+            "—".into()
+        };
+        let _ = writeln!(
+            s,
+            "| {v} | {k} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {paper} | {:.4} |",
+            p["encoder"],
+            p["propagation"],
+            p["heads"],
+            p["log_std"],
+            p["policy_total"],
+            p["value"],
+            mean_of(rs, |r| f(&r["wall_s"])) * per_m / 60.0,
+            mean_of(rs, |r| f(&r["cpu_s"])) * per_m / 60.0,
+            mean_of(rs, |r| f(&r["eval"][mkey]))
+        );
+    }
+    let _ = writeln!(s, "\n## The paper's claims on our numbers\n");
+    for line in claims(by, mkey, lower, &ks) {
+        let _ = writeln!(s, "- {line}");
+    }
+    s
+}
+
+fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
+    let m = |v: &str, k: u64| {
+        by.get(&(v.to_string(), k))
+            .map(|rs| mean_of(rs, |r| f(&r["eval"][mkey])))
+    };
+    let worse = |a: f64, b: f64| if lower { a > b * 1.25 } else { a < b * 0.8 };
+    let (kmax, kmin) = (
+        ks.first().copied().unwrap_or(0),
+        ks.last().copied().unwrap_or(0),
+    );
+    let verdict = |ok: bool| if ok { "**holds**" } else { "**does not hold**" };
+    let mut out = Vec::new();
+    if let (Some(a), Some(b)) = (m("nervenet", kmin), m("nervenet", kmax)) {
+        out.push(format!(
+            "NerveNet degrades as k shrinks (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {}",
+            verdict(worse(a, b))
+        ));
+    }
+    if let (Some(a), Some(b)) = (m("individual", kmin), m("individual", kmax)) {
+        out.push(format!("The per-joint linear controllers do not degrade (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {}", verdict(!worse(a, b))));
+    }
+    let pairs: Vec<(f64, f64)> = ks
+        .iter()
+        .filter_map(|k| Some((m("individual", *k)?, m("individual-mlp-head", *k)?)))
+        .collect();
+    if !pairs.is_empty() {
+        let ok = pairs.iter().all(|(l, h)| !worse(*l, *h));
+        out.push(format!(
+            "Linear heads match MLP heads at every k ({} ks compared): {}",
+            pairs.len(),
+            verdict(ok)
+        ));
+    }
+    let total = |v: &str, k: u64| {
+        by.get(&(v.to_string(), k))
+            .and_then(|rs| rs[0]["params"]["policy_total"].as_f64())
+    };
+    if let (Some(i), Some(mm), Some(n)) = (
+        total("individual", kmin),
+        total("mlp", kmax),
+        total("nervenet", kmax),
+    ) {
+        out.push(format!("Far fewer parameters: individual k={kmin} has {i} against mlp k={kmax} {mm} and nervenet k={kmax} {n}: {}", verdict(i < mm && i < n)));
+    }
+    let wall = |v: &str, k: u64| {
+        by.get(&(v.to_string(), k))
+            .map(|rs| mean_of(rs, |r| f(&r["wall_s"])))
+    };
+    if let (Some(i), Some(mm), Some(n)) = (
+        wall("individual", kmin),
+        wall("mlp", kmax),
+        wall("nervenet", kmax),
+    ) {
+        out.push(format!("Trains faster: wall {i:.0} s (individual k={kmin}) against {mm:.0} s (mlp k={kmax}) and {n:.0} s (nervenet k={kmax}): {}", verdict(i < mm && i < n)));
+    }
+    out
+}

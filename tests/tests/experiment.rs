@@ -1,0 +1,93 @@
+//! The sweep command end to end: a miniature preset, its report, and resuming after a kill.
+
+use ganglion_tests::{IoxPrefix, signal, tmp};
+use std::path::Path;
+use std::process::Stdio;
+use std::time::{Duration, Instant, SystemTime};
+
+fn finished(out: &Path) -> Vec<(String, SystemTime)> {
+    let mut v: Vec<(String, SystemTime)> = std::fs::read_dir(out.join("runs"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| {
+                    let m = std::fs::metadata(e.path().join("result.json")).ok()?;
+                    Some((
+                        e.file_name().to_string_lossy().into_owned(),
+                        m.modified().ok()?,
+                    ))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
+    let p = IoxPrefix::new("sweep");
+    let out = tmp("sweep");
+    let sweep = |p: &IoxPrefix| {
+        let mut c = p.learner();
+        c.args(["experiment", "--preset", "mini", "--out"])
+            .arg(&out);
+        c
+    };
+    let mut child = sweep(&p)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("starts");
+    let t0 = Instant::now();
+    while finished(&out).len() < 2 {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no run finished");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    signal(child.id(), libc::SIGKILL);
+    let _ = child.wait();
+    let before = finished(&out);
+    assert!(before.len() < 8, "the sweep finished before it was killed");
+    let again = sweep(&p).output().expect("starts");
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let after = finished(&out);
+    assert_eq!(after.len(), 8, "2 dims × 4 policies: {after:?}");
+    for (name, t) in &before {
+        let now = after.iter().find(|(n, _)| n == name).expect("still there");
+        assert_eq!(&now.1, t, "{name} was run again");
+    }
+    assert!(out.join("bin/ganglion-learner").exists() && out.join("bin/ganglion-actor").exists());
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    for section in [
+        "## Feature reduction",
+        "## The paper's table",
+        "## The paper's claims",
+        "git revision",
+        "machine",
+    ] {
+        assert!(
+            report.contains(section),
+            "report lacks {section}:\n{report}"
+        );
+    }
+    for csv in ["results.csv", "curves.csv"] {
+        let text = std::fs::read_to_string(out.join(csv)).expect(csv);
+        assert!(text.lines().count() > 1, "{csv} is empty");
+    }
+    // `report` rebuilds the same report from the folder.
+    std::fs::remove_file(out.join("report.md")).expect("rm");
+    let r = p
+        .learner()
+        .arg("report")
+        .arg(&out)
+        .output()
+        .expect("starts");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        std::fs::read_to_string(out.join("report.md")).expect("rebuilt"),
+        report
+    );
+}
