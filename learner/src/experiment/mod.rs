@@ -12,6 +12,7 @@ pub use report::report;
 
 use anyhow::Context;
 use ganglion_common::env::EnvKind;
+use ganglion_common::signals;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -136,17 +137,38 @@ fn last_json_line(out: &[u8]) -> Option<Value> {
         .find_map(|l| serde_json::from_str(l).ok())
 }
 
-/// Runs `bin args…` with the sweep's actor binary; its stderr goes to the terminal.
+/// Runs `bin args…` with the sweep's actor binary; its stderr goes to the terminal. Ctrl-C
+/// (or SIGTERM) on the sweep is passed on, so the run checkpoints before the sweep stops.
 fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Result<Value> {
-    let out = Command::new(bin)
+    let mut child = Command::new(bin)
         .args(args)
         .env("GANGLION_ACTOR_BIN", actor)
         .env("GANGLION_SWEEP_PID", std::process::id().to_string())
+        .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
-        .output()
+        .spawn()
         .with_context(|| format!("cannot start {}", bin.display()))?;
-    anyhow::ensure!(out.status.success(), "{what} failed ({})", out.status);
-    last_json_line(&out.stdout).with_context(|| format!("{what} printed no JSON summary"))
+    let mut stdout = child.stdout.take().context("child stdout")?;
+    let reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut stdout, &mut buf);
+        buf
+    });
+    let mut forwarded = false;
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if signals::stop_requested() && !forwarded {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+            forwarded = true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let out = reader.join().unwrap_or_default();
+    anyhow::ensure!(status.success(), "{what} failed ({status})");
+    last_json_line(&out).with_context(|| format!("{what} printed no JSON summary"))
 }
 
 pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
@@ -185,6 +207,7 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         None => write_json(&out.join("sweep.json"), &sweep)?,
     }
     let (learner, actor) = pinned_binaries(&out)?;
+    signals::install();
     let all = runs(&dims, a.seeds);
     let t0 = Instant::now();
     let mut done_now = 0usize;
@@ -212,6 +235,9 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
             run.name
         );
         one_run(&p, run, steps, a.actors, &dir, (&learner, &actor))?;
+        if signals::stop_requested() {
+            anyhow::bail!("interrupted; run the same command again to resume the sweep");
+        }
         done_now += 1;
     }
     eprintln!("all {} runs finished; writing the report", all.len());
@@ -281,7 +307,7 @@ fn one_run(
     let trained = trained?;
     anyhow::ensure!(
         trained["interrupted"] != true,
-        "train {} was interrupted; run the experiment again to resume",
+        "{} interrupted at its checkpoint; run the same command again to resume the sweep",
         run.name
     );
     let ck = trained["checkpoint"]
