@@ -77,6 +77,20 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         let text = std::fs::read_to_string(out.join(csv)).expect(csv);
         assert!(text.lines().count() > 1, "{csv} is empty");
     }
+    for png in [
+        "curves-mlp.png",
+        "curves-nervenet.png",
+        "curves-individual.png",
+        "curves-individual-mlp-head.png",
+        "heads.png",
+    ] {
+        let bytes = std::fs::read(out.join(png)).expect(png);
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+            "{png} is not a real PNG"
+        );
+        assert!(report.contains(png), "report.md does not show {png}");
+    }
     // `report` rebuilds the same report from the folder.
     std::fs::remove_file(out.join("report.md")).expect("rm");
     let r = p

@@ -136,6 +136,7 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         let _ = writeln!(c, "{v},{k},{step},{},{mean},{lo},{hi}", xs.len());
     }
     std::fs::write(dir.join("curves.csv"), c)?;
+    let figures = figures(dir, &curves, &rows, mkey)?;
     // Mean over seeds per (variant, k).
     let mut by: BTreeMap<(String, u64), Vec<&Value>> = BTreeMap::new();
     for Row { r, .. } in &rows {
@@ -146,7 +147,11 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         .or_default()
         .push(r);
     }
-    let md = markdown(&sweep, &env, mkey, lower, &by);
+    let mut md = markdown(&sweep, &env, mkey, lower, &by);
+    md.push_str("\n## Figures\n\n");
+    for (file, caption) in &figures {
+        md.push_str(&format!("![{caption}]({file})\n\n{caption}\n\n"));
+    }
     std::fs::write(dir.join("report.md"), md)
         .with_context(|| format!("cannot write {}", dir.join("report.md").display()))?;
     println!("{}", dir.join("report.md").display());
@@ -308,4 +313,94 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
         out.push(format!("Trains faster: wall {i:.0} s (individual k={kmin}) against {mm:.0} s (mlp k={kmax}) and {n:.0} s (nervenet k={kmax}): {}", verdict(i < mm && i < n)));
     }
     out
+}
+
+type Curves = BTreeMap<(String, u64, u64), Vec<f64>>;
+
+/// The feature-reduction figure per policy (learning curves across k, mean and min–max over
+/// seeds) and the linear-head figure (final eval measure by k, linear against MLP heads).
+fn figures(
+    dir: &Path,
+    curves: &Curves,
+    rows: &[Row],
+    mkey: &str,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    for (v, _, _) in VARIANTS {
+        let mut series: BTreeMap<u64, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        for ((cv, k, step), xs) in curves {
+            if cv == v {
+                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+                let (lo, hi) = xs
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                        (a.min(*x), b.max(*x))
+                    });
+                series
+                    .entry(*k)
+                    .or_default()
+                    .push((*step as f64, mean, lo, hi));
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let s: Vec<super::plot::Series> = series
+            .into_iter()
+            .rev()
+            .map(|(k, points)| super::plot::Series {
+                label: format!("k={k}"),
+                points,
+            })
+            .collect();
+        let file = format!("curves-{v}.png");
+        super::plot::lines(
+            &dir.join(&file),
+            &format!("{v}: mean return per iteration across k"),
+            "env steps",
+            "mean episode return",
+            &s,
+        )?;
+        out.push((file, format!("Feature reduction, {v}: learning curves for each k (line: mean over seeds; band: min to max).")));
+    }
+    let mut heads = Vec::new();
+    for (v, label) in [
+        ("individual", "linear heads A_u"),
+        ("individual-mlp-head", "MLP heads"),
+    ] {
+        let mut by_k: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+        for Row { r, .. } in rows.iter().filter(|r| r.r["variant"] == v) {
+            by_k.entry(r["k"].as_u64().unwrap_or(0))
+                .or_default()
+                .push(f(&r["eval"][mkey]));
+        }
+        let points = by_k
+            .into_iter()
+            .map(|(k, xs)| {
+                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+                let (lo, hi) = xs
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                        (a.min(*x), b.max(*x))
+                    });
+                ((k as f64).log2(), mean, lo, hi)
+            })
+            .collect();
+        heads.push(super::plot::Series {
+            label: label.into(),
+            points,
+        });
+    }
+    if heads.iter().any(|s| !s.points.is_empty()) {
+        let file = "heads.png".to_string();
+        super::plot::lines(
+            &dir.join(&file),
+            &format!("individual: linear against MLP heads ({mkey})"),
+            "log2 k",
+            mkey,
+            &heads,
+        )?;
+        out.push((file, format!("Linear heads: the final `{mkey}` of `individual` with linear heads A_u and with MLP heads, by k.")));
+    }
+    Ok(out)
 }
