@@ -171,38 +171,44 @@ fn sphere(p: [f64; 3], radius: f64, color: Option<Color>) -> SpherePrimitive {
     }
 }
 
-/// The env frame in the world (envs side by side) and every link in the env frame.
-pub fn transforms(
-    env: u32,
-    slot: usize,
-    names: &[String],
-    poses: &[Pose3],
-    t_ns: u64,
-) -> FrameTransforms {
-    let ts = Some(timestamp(t_ns));
-    let mut transforms = Vec::with_capacity(poses.len() + 1);
+/// The `/tf` message of env `env` (file slot `slot`): the env frame in the world (envs side
+/// by side) and every link in the env frame, with poses still to be filled by
+/// [`set_poses`]. The writer keeps one per env and refills it each step.
+pub fn transforms_template(env: u32, slot: usize, names: &[String]) -> FrameTransforms {
+    let mut transforms = Vec::with_capacity(names.len() + 1);
     transforms.push(FrameTransform {
-        timestamp: ts,
+        timestamp: None,
         parent_frame_id: "world".into(),
         child_frame_id: env_frame(env),
         translation: Some(v3([0.0, ENV_SPACING_M * slot as f64, 0.0])),
         rotation: Some(identity()),
     });
-    for (name, p) in names.iter().zip(poses) {
+    for name in names {
         transforms.push(FrameTransform {
-            timestamp: ts,
+            timestamp: None,
             parent_frame_id: env_frame(env),
             child_frame_id: link_frame(env, name),
-            translation: Some(v3([p.pos[0] as f64, p.pos[1] as f64, p.pos[2] as f64])),
-            rotation: Some(Quaternion {
-                x: p.rot[0] as f64,
-                y: p.rot[1] as f64,
-                z: p.rot[2] as f64,
-                w: p.rot[3] as f64,
-            }),
+            translation: None,
+            rotation: None,
         });
     }
     FrameTransforms { transforms }
+}
+
+/// Fills a [`transforms_template`] with the step's time and link poses.
+pub fn set_poses(tf: &mut FrameTransforms, poses: &[Pose3], t_ns: u64) {
+    let ts = Some(timestamp(t_ns));
+    tf.transforms[0].timestamp = ts;
+    for (t, p) in tf.transforms[1..].iter_mut().zip(poses) {
+        t.timestamp = ts;
+        t.translation = Some(v3([p.pos[0] as f64, p.pos[1] as f64, p.pos[2] as f64]));
+        t.rotation = Some(Quaternion {
+            x: p.rot[0] as f64,
+            y: p.rot[1] as f64,
+            z: p.rot[2] as f64,
+            w: p.rot[3] as f64,
+        });
+    }
 }
 
 /// The link poses a `/tf` message holds for env `env`, in its order (the env frame aside).

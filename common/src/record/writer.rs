@@ -1,6 +1,6 @@
 //! The recorder: a handle on the stepping thread and a writer thread behind a channel.
 
-use super::scene::{self, transforms};
+use super::scene::{self, set_poses, transforms_template};
 use super::{
     EPISODE_SCHEMA, EpisodeInfo, Event, METADATA_NAME, Outcome, RecordMode, Step, TOPIC_EPISODE,
     TOPIC_SCENE, TOPIC_STEP, TOPIC_TF,
@@ -66,6 +66,7 @@ impl Recorder {
             open: Vec::new(),
             next_seq: 0,
             live: vec![None; n_envs],
+            tf: vec![None; n_envs],
         };
         let thread = std::thread::Builder::new()
             .name("recorder".into())
@@ -197,6 +198,8 @@ struct Files {
     open: Vec<OpenFile>,
     next_seq: u32,
     live: Vec<Option<Live>>,
+    /// The `/tf` message of each local env, refilled every step.
+    tf: Vec<Option<foxglove::messages::FrameTransforms>>,
 }
 
 fn io_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordError + '_ {
@@ -252,6 +255,7 @@ impl Files {
                     message: e.to_string(),
                 })?;
                 write(f, 3, env, t_ns, buf)?;
+                self.tf[local] = None; // a local env may stand for another global env now
                 self.live[local] = Some(Live {
                     file,
                     info,
@@ -273,12 +277,14 @@ impl Files {
                 let f = &mut self.open[live.file];
                 let env = live.info.env;
                 buf.clear();
-                transforms(env, live.slot, &self.link_names, &poses, t_ns)
-                    .encode(buf)
-                    .map_err(|e| RecordError::File {
-                        path: f.path.clone(),
-                        message: e.to_string(),
-                    })?;
+                let names = &self.link_names;
+                let tf = self.tf[local]
+                    .get_or_insert_with(|| transforms_template(env, live.slot, names));
+                set_poses(tf, &poses, t_ns);
+                tf.encode(buf).map_err(|e| RecordError::File {
+                    path: f.path.clone(),
+                    message: e.to_string(),
+                })?;
                 write(f, 2, env, t_ns, buf)?;
                 let step = Step {
                     env,
