@@ -83,16 +83,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let incarnation = cli.incarnation.unwrap_or_else(clock_incarnation);
     let e = run.envs_per_actor();
     let first_env = cli.actor_id as usize * e;
-    let restart = wire::restart_of(incarnation);
-    let group = match (&pipe.resume_from, restart) {
+    let start = wire::env_start(incarnation, pipe.resume_from.is_some());
+    let group = match (start, &pipe.resume_from) {
         // The first actor of a resumed start puts its envs back where the checkpoint says.
-        (Some(ck), 0) => {
+        (wire::EnvStart::Restore, Some(ck)) => {
             let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
             let tracker = EnvTracker::load(&ck, run.envs, env.action_dim())?;
             let cursors = &tracker.cursors[first_env..first_env + e];
             EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
         }
-        _ => EnvGroup::fresh(kind, run.seed, first_env, e, restart),
+        (wire::EnvStart::Fresh(restart), _) => {
+            EnvGroup::fresh(kind, run.seed, first_env, e, restart)
+        }
+        (wire::EnvStart::Restore, None) => anyhow::bail!("nothing to restore the envs from"),
     };
     let mut group = group;
     if let Some(rec) = run.recorder(&cli.run_dir, cli.actor_id, incarnation, env.as_ref(), e)? {
@@ -119,12 +122,18 @@ impl Drop for Actor {
     }
 }
 
-/// Seconds since 2025 (plus 2^16, above every learner-assigned incarnation of early starts).
+/// Seconds since 2025 plus 2^20, above the learner-assigned incarnations of early starts, and
+/// never the first incarnation of a start (those restore or replay the in-process streams).
 fn clock_incarnation() -> u32 {
     let s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    (s.saturating_sub(1_735_689_600) as u32).saturating_add(1 << 20)
+    let inc = (s.saturating_sub(1_735_689_600) as u32).saturating_add(1 << 20);
+    if inc.is_multiple_of(wire::INCARNATIONS_PER_START) {
+        inc + 1
+    } else {
+        inc
+    }
 }
 
 struct Actor {

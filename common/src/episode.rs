@@ -126,12 +126,14 @@ impl EnvTracker {
             .f32s
             .get("envs.actions")
             .ok_or_else(|| CursorError("envs.actions: missing".into()))?;
-        let total: u64 = steps.iter().sum();
-        if actions.len() as u64 != total * n_act as u64 {
+        let floats = steps
+            .iter()
+            .try_fold(0u64, |acc, s| acc.checked_add(s.checked_mul(n_act as u64)?))
+            .ok_or_else(|| CursorError("envs.steps is out of range".into()))?;
+        if actions.len() as u64 != floats {
             return Err(CursorError(format!(
-                "envs.actions holds {} floats, envs.steps says {}",
-                actions.len(),
-                total * n_act as u64
+                "envs.actions holds {} floats, envs.steps says {floats}",
+                actions.len()
             )));
         }
         let mut at = 0;

@@ -64,9 +64,9 @@ struct Book {
     tag: u64,
     slots: usize,
     envs_per_actor: usize,
-    /// Incarnation the learner expects per slot, and the one whose rollout it used last.
+    /// Incarnation the learner expects per slot, and the one whose envs its cursors follow.
     current: Vec<u32>,
-    used: Vec<Option<u32>>,
+    used: Vec<u32>,
     live: Vec<bool>,
     dropped: u64,
     respawns: u64,
@@ -132,7 +132,8 @@ impl Pipeline {
                 slots: a.slots,
                 envs_per_actor: a.envs_per_actor,
                 current: vec![a.first_incarnation; a.slots],
-                used: vec![None; a.slots],
+                // The learner's cursors describe the envs of each slot's first incarnation.
+                used: vec![a.first_incarnation; a.slots],
                 live: vec![false; a.slots],
                 dropped: 0,
                 respawns: 0,
@@ -181,7 +182,15 @@ impl Pipeline {
             .waitset
             .attach_interval(wire::TICK)
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let mut waited = std::time::Instant::now();
         while got.iter().any(|g| !g) {
+            if waited.elapsed() > std::time::Duration::from_secs(10) {
+                let missing: Vec<usize> = (0..book.slots).filter(|k| !got[*k]).collect();
+                log(&format!(
+                    "still waiting for the rollouts of version {version} from actors {missing:?}"
+                ));
+                waited = std::time::Instant::now();
+            }
             let _ = ports
                 .waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wire::TICK);
@@ -202,14 +211,15 @@ impl Pipeline {
                     Ok(slot) => {
                         let first = slot * book.envs_per_actor;
                         batch.rollout.place(first, per_actor, s.payload());
-                        if book.used[slot] != Some(h.incarnation) {
-                            if book.used[slot].is_some() {
-                                let envs = first..first + book.envs_per_actor;
-                                batch
-                                    .restarted
-                                    .push((envs, wire::restart_of(h.incarnation)));
-                            }
-                            book.used[slot] = Some(h.incarnation);
+                        if book.used[slot] != h.incarnation {
+                            // Another actor took the slot: its envs started as `env_start` says.
+                            let envs = first..first + book.envs_per_actor;
+                            let restart = match wire::env_start(h.incarnation, false) {
+                                wire::EnvStart::Fresh(r) => r,
+                                wire::EnvStart::Restore => 0,
+                            };
+                            batch.restarted.push((envs, restart));
+                            book.used[slot] = h.incarnation;
                         }
                         got[slot] = true;
                     }

@@ -50,6 +50,17 @@ pub fn create(dir: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create run folder {}", dir.display()))
 }
 
+/// Writes `bytes` to `path` through a temporary file and a rename, so a crash never leaves a
+/// half-written file under the final name.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// Holds an exclusive `flock` on the run folder for as long as it lives, so a second learner
 /// on the same folder refuses to start.
 pub struct Lock(#[allow(dead_code)] std::fs::File);

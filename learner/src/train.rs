@@ -17,7 +17,7 @@ use ganglion_common::run::PipelineFile;
 use ganglion_common::{rng::Rng, signals, wire};
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 pub struct TrainArgs {
@@ -160,15 +160,16 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Collector::Actors(Box::new(p))
     };
     let result = train_loop(&mut s, &mut collector, args.json);
-    match &mut collector {
-        Collector::Actors(p) => p.shutdown(),
-        Collector::InProcess(groups) => {
-            for g in groups {
-                g.finish_recording()?;
-            }
+    let recorded = match &mut collector {
+        Collector::Actors(p) => {
+            p.shutdown();
+            Ok(())
         }
-    }
-    result
+        Collector::InProcess(groups) => groups.iter_mut().try_for_each(|g| g.finish_recording()),
+    };
+    // A training error comes first; a recording failure is reported when training succeeded.
+    result?;
+    recorded.context("recording")
 }
 
 fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::Result<()> {
@@ -452,7 +453,7 @@ fn finish_setup(
     (start, resumed_from): (u32, Option<PathBuf>),
 ) -> anyhow::Result<Setup> {
     let config_text = run_file.to_toml();
-    write_atomic(&dir.join("config.toml"), &config_text)?;
+    run::write_atomic(&dir.join("config.toml"), config_text.as_bytes())?;
     Ok(Setup {
         cfg: run_file.ppo.clone(),
         dir,
@@ -493,13 +494,6 @@ fn write_metrics(
     )?;
     f.flush()?;
     Ok(())
-}
-
-fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn ckpt_name(iteration: u64) -> String {

@@ -92,19 +92,18 @@ pub fn scan(path: &Path) -> Result<FileScan, ReadError> {
     }
     let (good, metadata, finished) = walk(path, &bytes)?;
     let malformed = |m: String| ReadError::Malformed(path.to_path_buf(), m);
-    let opts = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
-    let stream = mcap::MessageStream::new_with_options(&bytes, opts)
-        .map_err(|e| malformed(e.to_string()))?;
-    // Steps and poses per (env, episode seq), tf per (env, time).
-    let mut steps: BTreeMap<(u32, u32), Vec<Step>> = BTreeMap::new();
+    // Steps with their log times per (env, episode seq); poses per (env, log time).
+    let mut steps: BTreeMap<(u32, u32), Vec<(Step, u64)>> = BTreeMap::new();
     let mut tf: HashMap<(u32, u64), Vec<Pose3>> = HashMap::new();
     let mut infos = Vec::new();
-    for m in stream {
-        let Ok(m) = m else { break }; // an unclosed chunk ends what can be read
+    for_each_message(path, &bytes, finished, |m| {
         match m.channel.topic.as_str() {
             TOPIC_STEP => {
                 let s = Step::decode(&m.data).map_err(|e| malformed(e.to_string()))?;
-                steps.entry((s.env, s.episode)).or_default().push(s);
+                steps
+                    .entry((s.env, s.episode))
+                    .or_default()
+                    .push((s, m.log_time));
             }
             TOPIC_TF => {
                 let t = foxglove::messages::FrameTransforms::decode(&m.data[..])
@@ -119,10 +118,8 @@ pub fn scan(path: &Path) -> Result<FileScan, ReadError> {
             TOPIC_SCENE => {}
             other => return Err(malformed(format!("unexpected channel {other}"))),
         }
-    }
-    let step_ns = |info: &EpisodeInfo| {
-        (info.end_ns - info.start_ns) / u64::from(info.length.max(2) - 1).max(1)
-    };
+        Ok(())
+    })?;
     let mut episodes = Vec::with_capacity(infos.len());
     for info in infos {
         let s = steps.remove(&(info.env, info.episode)).unwrap_or_default();
@@ -134,18 +131,18 @@ pub fn scan(path: &Path) -> Result<FileScan, ReadError> {
                 info.length
             )));
         }
-        let dt = step_ns(&info);
-        let poses = (0..s.len() as u64)
-            .map(|t| {
-                tf.remove(&(info.env, info.start_ns + t * dt))
-                    .unwrap_or_default()
-            })
-            .collect();
-        episodes.push(EpisodeRecord {
-            info,
-            steps: s,
-            poses,
-        });
+        let mut poses = Vec::with_capacity(s.len());
+        for (step, t) in &s {
+            let p = tf.remove(&(info.env, *t)).ok_or_else(|| {
+                malformed(format!(
+                    "episode {} step {}: no /tf at its time",
+                    info.episode, step.t
+                ))
+            })?;
+            poses.push(p);
+        }
+        let steps = s.into_iter().map(|(step, _)| step).collect();
+        episodes.push(EpisodeRecord { info, steps, poses });
     }
     Ok(FileScan {
         path: path.to_path_buf(),
@@ -187,20 +184,39 @@ pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
         let t = complete_until.entry(e.info.env).or_insert(0);
         *t = (*t).max(e.info.end_ns);
     }
-    let opts = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
-    let stream =
-        mcap::MessageStream::new_with_options(&bytes, opts).map_err(|e| io(e.to_string()))?;
-    for m in stream {
-        let Ok(m) = m else { break };
+    for_each_message(path, &bytes, !scan.truncated, |m| {
         if complete_until
             .get(&m.sequence)
             .is_some_and(|t| m.log_time <= *t)
         {
-            w.write(&m).map_err(|e| io(e.to_string()))?;
+            w.write(m).map_err(|e| io(e.to_string()))?;
         }
-    }
+        Ok(())
+    })?;
     w.finish().map_err(|e| io(e.to_string()))?;
     scan_checked(out)
+}
+
+/// Calls `f` on every message of `bytes` in file order. An unreadable record ends a truncated
+/// file (its unclosed chunk); in a finished file it is an error.
+fn for_each_message(
+    path: &Path,
+    bytes: &[u8],
+    finished: bool,
+    mut f: impl FnMut(&mcap::Message) -> Result<(), ReadError>,
+) -> Result<(), ReadError> {
+    let malformed = |m: String| ReadError::Malformed(path.to_path_buf(), m);
+    let opts = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
+    let stream =
+        mcap::MessageStream::new_with_options(bytes, opts).map_err(|e| malformed(e.to_string()))?;
+    for m in stream {
+        match m {
+            Ok(m) => f(&m)?,
+            Err(e) if finished => return Err(malformed(e.to_string())),
+            Err(_) => break,
+        }
+    }
+    Ok(())
 }
 
 fn scan_checked(path: &Path) -> Result<FileScan, ReadError> {

@@ -43,6 +43,8 @@ pub struct RecorderConfig {
 pub struct Recorder {
     tx: Option<Sender<Event>>,
     thread: Option<JoinHandle<Result<(), RecordError>>>,
+    /// Why the writer thread stopped early, reported once when it happened and by `finish`.
+    failure: Option<RecordError>,
     mode: RecordMode,
     started: u64,
     recording: Vec<bool>,
@@ -75,6 +77,7 @@ impl Recorder {
         Ok(Recorder {
             tx: Some(tx),
             thread: Some(thread),
+            failure: None,
             mode,
             started: 0,
             recording: vec![false; n_envs],
@@ -87,8 +90,14 @@ impl Recorder {
         if let Some(tx) = &self.tx
             && tx.send(ev).is_err()
         {
-            // The writer failed; `finish` reports why. Stop recording meanwhile.
+            // The writer thread stopped: say why now, and record nothing more.
             self.tx = None;
+            let why = match self.thread.take().map(|t| t.join()) {
+                Some(Ok(Err(e))) => e,
+                _ => RecordError::Stopped,
+            };
+            eprintln!("recording stopped: {why}");
+            self.failure = Some(why);
         }
     }
 
@@ -159,6 +168,9 @@ impl Recorder {
     /// Finishes every file (episodes in flight are dropped) and reports a writer failure.
     pub fn finish(&mut self) -> Result<(), RecordError> {
         self.tx = None;
+        if let Some(e) = self.failure.take() {
+            return Err(e);
+        }
         match self.thread.take().map(|t| t.join()) {
             Some(Ok(r)) => r,
             Some(Err(_)) => Err(RecordError::Stopped),

@@ -43,9 +43,23 @@ use std::time::Duration;
 /// the slot's respawn count within that start.
 pub const INCARNATIONS_PER_START: u32 = 1 << 16;
 
-/// The respawn count an incarnation stands for (0 = the slot's first actor of its start).
-pub fn restart_of(incarnation: u32) -> u32 {
-    incarnation % INCARNATIONS_PER_START
+/// Where an actor's envs begin, by its incarnation. Actor and learner both decide it here, so
+/// the learner's env cursors always describe the actor's envs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnvStart {
+    /// The first actor of a resumed start: the envs the checkpoint describes.
+    Restore,
+    /// Fresh episodes whose streams are keyed by this restart id (0: a run's very first actor,
+    /// the same streams as in-process; otherwise the incarnation itself, unique in the run).
+    Fresh(u32),
+}
+
+pub fn env_start(incarnation: u32, resumed: bool) -> EnvStart {
+    match (incarnation.is_multiple_of(INCARNATIONS_PER_START), resumed) {
+        (true, true) => EnvStart::Restore,
+        (true, false) => EnvStart::Fresh(0),
+        (false, _) => EnvStart::Fresh(incarnation),
+    }
 }
 
 /// Bumped whenever a header or payload layout changes.
@@ -138,7 +152,8 @@ pub fn weights(node: &Node<Ipc>, run: &str, slots: usize) -> Result<WeightsServi
         .max_nodes(ports(slots) + 2)
         .history_size(1)
         .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
+        // Two: an actor draining to the newest sample holds one while it receives the next.
+        .subscriber_max_borrowed_samples(2)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(iox("weights service"))

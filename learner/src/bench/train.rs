@@ -1,5 +1,6 @@
 //! `bench train`: end-to-end steps/s of the real `train` command, in-process and with one and
-//! two actor processes, on the same work (pr2, individual k=4, 8 envs in total).
+//! two actor processes, on the same work (pr2, individual k=4, 8 envs in total). Recording is
+//! off, so the figures show what processes and IPC cost; `--record` costs are measured apart.
 
 use serde_json::json;
 use std::process::Command;
@@ -60,7 +61,16 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
                 "--feature-dim",
                 "4",
             ])
-            .args(["--steps", &steps, "--seed", "1", "--json", "--run-dir"])
+            .args([
+                "--steps",
+                &steps,
+                "--seed",
+                "1",
+                "--record",
+                "none",
+                "--json",
+                "--run-dir",
+            ])
             .arg(&dir)
             .arg("--config")
             .arg(&cfg)

@@ -103,10 +103,7 @@ pub fn children_cpu_s() -> f64 {
 }
 
 fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_vec_pretty(v)?)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .with_context(|| format!("cannot write {}", path.display()))
+    crate::run::write_atomic(path, &serde_json::to_vec_pretty(v)?)
 }
 
 fn read_json(path: &Path) -> Option<Value> {
