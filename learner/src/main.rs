@@ -139,6 +139,9 @@ enum Command {
         /// Print the N-th episode's steps (0-based, over the files in name order).
         #[arg(long)]
         episode: Option<usize>,
+        /// With --episode: also draw the episode from above (every link's path) into this PNG.
+        #[arg(long, value_name = "PNG", requires = "episode")]
+        picture: Option<PathBuf>,
         /// Re-simulate every episode from its seed and actions and check every observation
         /// and pose bit for bit; exits non-zero on any mismatch.
         #[arg(long)]
@@ -380,6 +383,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             json,
             stats,
             episode,
+            picture,
             verify,
             repair,
         } => replay::run(replay::ReplayArgs {
@@ -387,6 +391,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             json,
             stats,
             episode,
+            picture,
             verify,
             repair,
         }),

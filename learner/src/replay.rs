@@ -13,6 +13,7 @@ pub struct ReplayArgs {
     pub json: bool,
     pub stats: Option<PathBuf>,
     pub episode: Option<usize>,
+    pub picture: Option<PathBuf>,
     pub verify: bool,
     pub repair: Option<PathBuf>,
 }
@@ -73,6 +74,19 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
                 episodes.len()
             )
         })?;
+        if let Some(png) = &a.picture {
+            // The link names of the file holding episode n.
+            let mut before = 0;
+            let scan = scans.iter().find(|s| {
+                before += s.episodes.len();
+                n < before
+            });
+            let names: Vec<String> = scan
+                .and_then(|s| s.metadata.get("links"))
+                .map(|l| l.split(',').map(String::from).collect())
+                .unwrap_or_default();
+            picture(e, &names, png)?;
+        }
         return print_episode(e, a.json);
     }
     if a.verify {
@@ -258,4 +272,32 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
         episodes.len()
     );
     Ok(())
+}
+
+/// The episode from above: each link's (x, y) path over its steps.
+fn picture(e: &EpisodeRecord, names: &[String], png: &Path) -> anyhow::Result<()> {
+    let links = e.poses.first().map_or(0, Vec::len);
+    let series: Vec<crate::experiment::plot::Series> = (0..links)
+        .map(|l| crate::experiment::plot::Series {
+            label: names.get(l).cloned().unwrap_or_else(|| format!("link {l}")),
+            points: e
+                .poses
+                .iter()
+                .filter_map(|p| p.get(l))
+                .map(|p| {
+                    (
+                        p.pos[0] as f64,
+                        p.pos[1] as f64,
+                        p.pos[1] as f64,
+                        p.pos[1] as f64,
+                    )
+                })
+                .collect(),
+        })
+        .collect();
+    let title = format!(
+        "{} env {} seed {}: return {:.2} over {} steps (top view)",
+        e.info.env_kind, e.info.env, e.info.seed, e.info.ret, e.info.length
+    );
+    crate::experiment::plot::lines(png, &title, "x (m)", "y (m)", &series)
 }

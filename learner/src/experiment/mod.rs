@@ -6,7 +6,7 @@
 //! skipped; a run folder without one is resumed from its newest checkpoint. Each run's wall and
 //! CPU time (learner and actors, from `getrusage`) are summed across resumes in `time.json`.
 
-mod plot;
+pub mod plot;
 mod report;
 
 pub use report::report;
