@@ -173,6 +173,21 @@ fn replay_verify_passes_on_both_robots_and_fails_on_an_altered_file() {
             "{env}: no complete episode: {j}"
         );
         assert_eq!(j["mismatches"].as_array().map(Vec::len), Some(0));
+        let png = dir.join("episode.png");
+        let out = replay(&[
+            &eps,
+            "--episode",
+            "0",
+            "--picture",
+            &png.display().to_string(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{env}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let bytes = std::fs::read(&png).expect("picture");
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{env}: not a PNG");
     }
     // One observation float changed in one /step message, the file otherwise the same.
     let dir = &dirs[0];
