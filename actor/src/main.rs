@@ -179,10 +179,7 @@ impl Actor {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<wire::Ipc>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let waitset = wire::waitset()?;
         let _wake = waitset
             .attach_notification(&listener)
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;

@@ -101,10 +101,7 @@ impl Pipeline {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<wire::Ipc>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let waitset = wire::waitset()?;
         let supervisor = Supervisor::start(Launch {
             bin: if a.spawn {
                 supervisor::actor_bin()?

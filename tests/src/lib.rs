@@ -146,25 +146,7 @@ pub fn signal(pid: u32, sig: i32) {
 
 /// `train` on pr2 individual k=4, seed 5, in `dir`, under prefix `p`; asserts success.
 pub fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
-    let out = p
-        .learner()
-        .args([
-            "train",
-            "--env",
-            "pr2",
-            "--policy",
-            "individual",
-            "--feature-dim",
-            "4",
-        ])
-        .args([
-            "--seed",
-            "5",
-            "--run-dir",
-            &dir.display().to_string(),
-            "--json",
-        ])
-        .args(extra)
+    let out = train_command(p, dir, extra)
         .output()
         .expect("learner starts");
     assert!(
@@ -177,28 +159,28 @@ pub fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
 
 /// As [`train`], started in the background with piped output.
 pub fn spawn_train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Child {
-    p.learner()
-        .args([
-            "train",
-            "--env",
-            "pr2",
-            "--policy",
-            "individual",
-            "--feature-dim",
-            "4",
-        ])
-        .args([
-            "--seed",
-            "5",
-            "--run-dir",
-            &dir.display().to_string(),
-            "--json",
-        ])
-        .args(extra)
+    train_command(p, dir, extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("learner starts")
+}
+
+fn train_command(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Command {
+    let mut c = p.learner();
+    c.args([
+        "train",
+        "--env",
+        "pr2",
+        "--policy",
+        "individual",
+        "--feature-dim",
+        "4",
+    ])
+    .args(["--seed", "5", "--json", "--run-dir"])
+    .arg(dir)
+    .args(extra);
+    c
 }
 
 /// The final checkpoint named by a `train --json` output.

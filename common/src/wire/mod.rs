@@ -129,6 +129,14 @@ pub fn node_in(name: &str, cfg: &Config) -> Result<Node<Ipc>, WireError> {
         .map_err(iox("create node"))
 }
 
+/// A WaitSet under our signal rules (signals are ours, not iceoryx2's).
+pub fn waitset() -> Result<WaitSet<Ipc>, WireError> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(iox("waitset"))
+}
+
 /// The learner's node name for `run`; actors watch it for liveness.
 pub fn learner_node_name(run: &str) -> String {
     format!("ganglion-learner-{run}")

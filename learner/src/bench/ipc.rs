@@ -119,10 +119,7 @@ fn actor_side(
             return Err(e);
         }
     };
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<wire::Ipc>()
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let waitset = wire::waitset()?;
     let _g = waitset
         .attach_notification(&listener)
         .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
