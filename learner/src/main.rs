@@ -127,52 +127,10 @@ enum Command {
     },
     /// Read recordings: a summary per weights version, one episode's steps, bit-exact
     /// verification by re-simulation, or a repaired copy of a truncated file.
-    Replay {
-        /// A recording (.mcap) or a folder of them (e.g. <run>/episodes).
-        path: PathBuf,
-        /// Print one JSON object on one line.
-        #[arg(long)]
-        json: bool,
-        /// Also write the learning curve (return statistics per weights version) as CSV.
-        #[arg(long)]
-        stats: Option<PathBuf>,
-        /// Print the N-th episode's steps (0-based, over the files in name order).
-        #[arg(long)]
-        episode: Option<usize>,
-        /// With --episode: also draw the episode from above (every link's path) into this PNG.
-        #[arg(long, value_name = "PNG", requires = "episode")]
-        picture: Option<PathBuf>,
-        /// Re-simulate every episode from its seed and actions and check every observation
-        /// and pose bit for bit; exits non-zero on any mismatch.
-        #[arg(long)]
-        verify: bool,
-        /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
-        #[arg(long, value_name = "OUT")]
-        repair: Option<PathBuf>,
-    },
+    Replay(replay::ReplayArgs),
     /// Run the paper's sweep (every k × seed × {mlp, nervenet, individual --head mlp,
     /// individual}) through the normal pipeline, resumably, then write its report.
-    Experiment {
-        /// paper-pr2, paper-centipede, or mini (2 dims, 4096 steps: a smoke test).
-        #[arg(long)]
-        preset: String,
-        /// Feature dims, comma-separated [default: 64,32,16,8,4,2; mini: 4,2].
-        #[arg(long, value_delimiter = ',')]
-        dims: Option<Vec<usize>>,
-        /// Seeds per (policy, k).
-        #[arg(long, default_value_t = 1)]
-        seeds: usize,
-        /// Env steps per run [default: 1000000; mini: 4096].
-        #[arg(long)]
-        steps: Option<u64>,
-        /// Sweep folder; running the same command again resumes it [default:
-        /// recordings/experiment-<preset>].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Actor processes per run.
-        #[arg(long, default_value_t = 2)]
-        actors: usize,
-    },
+    Experiment(experiment::ExperimentArgs),
     /// Rebuild a sweep's report.md, results.csv and curves.csv from its folder.
     Report {
         /// The sweep folder (`experiment --out`).
@@ -362,39 +320,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             actions,
             json,
         } => rollout::run(env, seed, actions, json),
-        Command::Experiment {
-            preset,
-            dims,
-            seeds,
-            steps,
-            out,
-            actors,
-        } => experiment::experiment(experiment::ExperimentArgs {
-            preset,
-            dims,
-            seeds,
-            steps,
-            out,
-            actors,
-        }),
+        Command::Experiment(a) => experiment::experiment(a),
         Command::Report { dir } => experiment::report(&dir),
-        Command::Replay {
-            path,
-            json,
-            stats,
-            episode,
-            picture,
-            verify,
-            repair,
-        } => replay::run(replay::ReplayArgs {
-            path,
-            json,
-            stats,
-            episode,
-            picture,
-            verify,
-            repair,
-        }),
+        Command::Replay(a) => replay::run(a),
     }
 }
 

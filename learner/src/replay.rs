@@ -8,13 +8,29 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `replay`'s command line.
+#[derive(clap::Args)]
 pub struct ReplayArgs {
+    /// A recording (.mcap) or a folder of them (e.g. <run>/episodes).
     pub path: PathBuf,
+    /// Print one JSON object on one line.
+    #[arg(long)]
     pub json: bool,
+    /// Also write the learning curve (return statistics per weights version) as CSV.
+    #[arg(long)]
     pub stats: Option<PathBuf>,
+    /// Print the N-th episode's steps (0-based, over the files in name order).
+    #[arg(long)]
     pub episode: Option<usize>,
+    /// With --episode: also draw the episode from above (every link's path) into this PNG.
+    #[arg(long, value_name = "PNG", requires = "episode")]
     pub picture: Option<PathBuf>,
+    /// Re-simulate every episode from its seed and actions and check every observation
+    /// and pose bit for bit; exits non-zero on any mismatch.
+    #[arg(long)]
     pub verify: bool,
+    /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
+    #[arg(long, value_name = "OUT")]
     pub repair: Option<PathBuf>,
 }
 

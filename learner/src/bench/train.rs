@@ -2,6 +2,7 @@
 //! two actor processes, on the same work (pr2, individual k=4, 8 envs in total). Recording is
 //! off, so the figures show what processes and IPC cost; `--record` costs are measured apart.
 
+use crate::experiment::children_cpu_s;
 use serde_json::json;
 use std::process::Command;
 use std::time::Instant;
@@ -19,18 +20,6 @@ const MODES: [(&str, &[&str], usize); 4] = [
     ("one_actor", &["--actors", "1", "--envs-per-actor", "8"], 1),
     ("two_actors", &["--actors", "2", "--envs-per-actor", "4"], 1),
 ];
-
-/// CPU seconds (user + system) of this process's waited-for descendants so far.
-fn children_cpu_s() -> f64 {
-    // SAFETY: getrusage fills the struct we pass.
-    let ru = unsafe {
-        let mut ru: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru);
-        ru
-    };
-    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
-    t(ru.ru_utime) + t(ru.ru_stime)
-}
 
 fn cores() -> f64 {
     std::thread::available_parallelism().map_or(1, |n| n.get()) as f64

@@ -19,12 +19,27 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
+/// `experiment`'s command line.
+#[derive(clap::Args)]
 pub struct ExperimentArgs {
+    /// paper-pr2, paper-centipede, or mini (2 dims, 4096 steps: a smoke test).
+    #[arg(long)]
     pub preset: String,
+    /// Feature dims, comma-separated [default: 64,32,16,8,4,2; mini: 4,2].
+    #[arg(long, value_delimiter = ',')]
     pub dims: Option<Vec<usize>>,
+    /// Seeds per (policy, k).
+    #[arg(long, default_value_t = 1)]
     pub seeds: usize,
+    /// Env steps per run [default: 1000000; mini: 4096].
+    #[arg(long)]
     pub steps: Option<u64>,
+    /// Sweep folder; running the same command again resumes it [default:
+    /// recordings/experiment-<preset>].
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Actor processes per run.
+    #[arg(long, default_value_t = 2)]
     pub actors: usize,
 }
 
