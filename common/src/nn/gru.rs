@@ -77,11 +77,20 @@ impl Gru {
             2 * k,
             false,
         );
+        // The elementwise loops run over row slices of exact length k (no bounds checks), so
+        // they vectorise; per element the operations and their order are those of the formulas.
         let (mut z, mut r) = (vec![T::ZERO; rows * k], vec![T::ZERO; rows * k]);
-        for i in 0..rows {
-            for j in 0..k {
-                z[i * k + j] = (ax[i * 3 * k + j] + ah[i * 2 * k + j]).sigmoid();
-                r[i * k + j] = (ax[i * 3 * k + k + j] + ah[i * 2 * k + k + j]).sigmoid();
+        for (((zi, ri), axi), ahi) in z
+            .chunks_exact_mut(k)
+            .zip(r.chunks_exact_mut(k))
+            .zip(ax.chunks_exact(3 * k))
+            .zip(ah.chunks_exact(2 * k))
+        {
+            for ((zv, a), b) in zi.iter_mut().zip(&axi[..k]).zip(&ahi[..k]) {
+                *zv = (*a + *b).sigmoid();
+            }
+            for ((rv, a), b) in ri.iter_mut().zip(&axi[k..2 * k]).zip(&ahi[k..]) {
+                *rv = (*a + *b).sigmoid();
             }
         }
         let rh: Vec<T> = r.iter().zip(&h).map(|(a, b)| *a * *b).collect();
@@ -95,13 +104,16 @@ impl Gru {
             k,
             false,
         );
-        for i in 0..rows {
-            for j in 0..k {
-                u[i * k + j] = (u[i * k + j] + ax[i * 3 * k + 2 * k + j]).tanh();
+        for (ui, axi) in u.chunks_exact_mut(k).zip(ax.chunks_exact(3 * k)) {
+            for (uv, a) in ui.iter_mut().zip(&axi[2 * k..]) {
+                *uv = (*uv + *a).tanh();
             }
         }
-        let out = (0..rows * k)
-            .map(|i| z[i] * h[i] + (T::ONE - z[i]) * u[i])
+        let out = z
+            .iter()
+            .zip(&h)
+            .zip(&u)
+            .map(|((z, h), u)| *z * *h + (T::ONE - *z) * *u)
             .collect();
         (
             out,
@@ -127,17 +139,26 @@ impl Gru {
     ) -> (Vec<T>, Vec<T>) {
         let (k, rows) = (self.k, c.rows);
         let n = rows * k;
-        let mut dh: Vec<T> = (0..n).map(|i| dout[i] * c.z[i]).collect();
+        let mut dh: Vec<T> = dout.iter().zip(&c.z).map(|(d, z)| *d * *z).collect();
         let mut da_u = vec![T::ZERO; n];
         let mut da = vec![T::ZERO; rows * 3 * k];
         for i in 0..rows {
+            let row = i * k..(i + 1) * k;
+            let (d, h, u, z) = (
+                &dout[row.clone()],
+                &c.h[row.clone()],
+                &c.u[row.clone()],
+                &c.z[row.clone()],
+            );
+            let dau = &mut da_u[row];
+            let (daz, rest) = da[i * 3 * k..(i + 1) * 3 * k].split_at_mut(k);
+            let dau_in = &mut rest[k..];
             for j in 0..k {
-                let t = i * k + j;
-                let dz = dout[t] * (c.h[t] - c.u[t]);
-                let du = dout[t] * (T::ONE - c.z[t]);
-                da_u[t] = du * (T::ONE - c.u[t] * c.u[t]);
-                da[i * 3 * k + j] = dz * c.z[t] * (T::ONE - c.z[t]);
-                da[i * 3 * k + 2 * k + j] = da_u[t];
+                let dz = d[j] * (h[j] - u[j]);
+                let du = d[j] * (T::ONE - z[j]);
+                dau[j] = du * (T::ONE - u[j] * u[j]);
+                daz[j] = dz * z[j] * (T::ONE - z[j]);
+                dau_in[j] = dau[j];
             }
         }
         // Through u = tanh(… + (r⊙h)·Whu).
@@ -161,11 +182,14 @@ impl Gru {
             false,
         );
         for i in 0..rows {
+            let row = i * k..(i + 1) * k;
+            let (dhi, drhi) = (&mut dh[row.clone()], &drh[row.clone()]);
+            let (r, h) = (&c.r[row.clone()], &c.h[row]);
+            let dar = &mut da[i * 3 * k + k..i * 3 * k + 2 * k];
             for j in 0..k {
-                let t = i * k + j;
-                dh[t] += drh[t] * c.r[t];
-                let dr = drh[t] * c.h[t];
-                da[i * 3 * k + k + j] = dr * c.r[t] * (T::ONE - c.r[t]);
+                dhi[j] += drhi[j] * r[j];
+                let dr = drhi[j] * h[j];
+                dar[j] = dr * r[j] * (T::ONE - r[j]);
             }
         }
         // Input side: [az | ar | au] = m·Wx + b.
