@@ -91,6 +91,29 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         );
         assert!(report.contains(png), "report.md does not show {png}");
     }
+    // Another command in the same folder adds runs (here one variant at a third k) and keeps
+    // the finished ones; a different step count is refused.
+    let more = sweep(&p)
+        .args(["--dims", "8", "--variants", "individual"])
+        .output()
+        .expect("starts");
+    assert!(
+        more.status.success(),
+        "{}",
+        String::from_utf8_lossy(&more.stderr)
+    );
+    let extended = finished(&out);
+    assert_eq!(extended.len(), 9, "{extended:?}");
+    assert!(extended.iter().any(|(n, _)| n == "individual-k8-s1"));
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    assert!(report.contains("--variants individual"), "{report}");
+    assert!(report.contains("runs: all 9 finished"), "{report}");
+    let refused = sweep(&p)
+        .args(["--steps", "2048"])
+        .output()
+        .expect("starts");
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("holds another sweep"));
     // `report` rebuilds the same report from the folder.
     std::fs::remove_file(out.join("report.md")).expect("rm");
     let r = p

@@ -41,6 +41,11 @@ pub struct ExperimentArgs {
     /// Actor processes per run.
     #[arg(long, default_value_t = 2)]
     pub actors: usize,
+    /// Only these policy variants, comma-separated: mlp, nervenet, individual-mlp-head,
+    /// individual [default: all four]. Running again with other dims, seeds or variants in the
+    /// same folder adds their runs to the sweep (same preset and steps).
+    #[arg(long, value_delimiter = ',')]
+    pub variants: Option<Vec<String>>,
 }
 
 /// A named sweep: its task, dims, length and evaluation.
@@ -88,11 +93,12 @@ struct Run {
     seed: u64,
 }
 
-fn runs(dims: &[usize], seeds: usize) -> Vec<Run> {
+fn runs(dims: &[usize], seeds: usize, variants: &[usize]) -> Vec<Run> {
     let mut out = Vec::new();
     for seed in 1..=seeds as u64 {
         for &k in dims {
-            for (variant, (name, _, _)) in VARIANTS.iter().enumerate() {
+            for &variant in variants {
+                let name = VARIANTS[variant].0;
                 out.push(Run {
                     name: format!("{name}-k{k}-s{seed}"),
                     variant,
@@ -103,6 +109,67 @@ fn runs(dims: &[usize], seeds: usize) -> Vec<Run> {
         }
     }
     out
+}
+
+/// Indices into `VARIANTS` of the names given to `--variants` (all four by default).
+fn variant_indices(names: Option<&[String]>) -> anyhow::Result<Vec<usize>> {
+    let Some(names) = names else {
+        return Ok((0..VARIANTS.len()).collect());
+    };
+    anyhow::ensure!(
+        !names.is_empty(),
+        "--variants must name at least one variant"
+    );
+    names
+        .iter()
+        .map(|n| {
+            VARIANTS
+                .iter()
+                .position(|(v, _, _)| v == n)
+                .with_context(|| {
+                    format!(
+                        "--variants {n}: expected mlp, nervenet, individual-mlp-head or individual"
+                    )
+                })
+        })
+        .collect()
+}
+
+/// The sweep record of a folder that already holds one: the same preset and steps are
+/// required (their runs would not be comparable); other dims, seeds and variants add runs, and
+/// every command that ran in the folder is kept.
+fn extend_sweep(out: &Path, mut old: Value, new: &Value) -> anyhow::Result<Value> {
+    anyhow::ensure!(
+        old["preset"] == new["preset"] && old["steps"] == new["steps"],
+        "{} holds another sweep ({} with {} steps per run); pick another --out",
+        out.display(),
+        old["preset"],
+        old["steps"]
+    );
+    // Folders from before `--variants` ran all four, under one command.
+    if old["variants"].is_null() {
+        old["variants"] = json!(VARIANTS.iter().map(|v| v.0).collect::<Vec<_>>());
+    }
+    if old["commands"].is_null() {
+        old["commands"] = json!([old["command"].clone()]);
+    }
+    let mut union = |key: &str| {
+        let mut v: Vec<Value> = old[key].as_array().cloned().unwrap_or_default();
+        for x in new[key].as_array().into_iter().flatten() {
+            if !v.contains(x) {
+                v.push(x.clone());
+            }
+        }
+        old[key] = Value::Array(v);
+    };
+    union("dims");
+    union("variants");
+    union("commands");
+    union("runs");
+    if new["seeds"].as_u64() > old["seeds"].as_u64() {
+        old["seeds"] = new["seeds"].clone();
+    }
+    Ok(old)
 }
 
 /// CPU seconds (user + system) of this process's waited-for descendants so far.
@@ -192,6 +259,7 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         "--dims must list feature dims ≥ 1"
     );
     anyhow::ensure!(a.seeds >= 1, "--seeds must be at least 1");
+    let variants = variant_indices(a.variants.as_deref())?;
     let steps = a.steps.unwrap_or(p.steps);
     let out = a
         .out
@@ -199,29 +267,23 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from("recordings").join(format!("experiment-{}", a.preset)));
     std::fs::create_dir_all(out.join("runs"))
         .with_context(|| format!("cannot create {}", out.display()))?;
+    let all = runs(&dims, a.seeds, &variants);
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let names: Vec<&str> = variants.iter().map(|v| VARIANTS[*v].0).collect();
     let sweep = json!({
         "preset": a.preset, "env": p.env.name(), "dims": dims, "seeds": a.seeds, "steps": steps,
-        "actors": a.actors, "eval_episodes": p.eval_episodes,
-        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "variants": names, "actors": a.actors, "eval_episodes": p.eval_episodes,
+        "command": command, "commands": [command],
+        "runs": all.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(),
         "git_revision": git_revision(), "machine": machine(), "ganglion_version": ganglion_common::VERSION,
     });
-    match read_json(&out.join("sweep.json")) {
-        Some(old) => anyhow::ensure!(
-            old["preset"] == sweep["preset"]
-                && old["dims"] == sweep["dims"]
-                && old["steps"] == sweep["steps"]
-                && old["seeds"] == sweep["seeds"],
-            "{} holds another sweep ({} dims {} steps {}); pick another --out",
-            out.display(),
-            old["preset"],
-            old["dims"],
-            old["steps"]
-        ),
-        None => write_json(&out.join("sweep.json"), &sweep)?,
-    }
+    let sweep = match read_json(&out.join("sweep.json")) {
+        Some(old) => extend_sweep(&out, old, &sweep)?,
+        None => sweep,
+    };
+    write_json(&out.join("sweep.json"), &sweep)?;
     let (learner, actor) = pinned_binaries(&out)?;
     signals::install();
-    let all = runs(&dims, a.seeds);
     let t0 = Instant::now();
     let mut done_now = 0usize;
     for (i, run) in all.iter().enumerate() {

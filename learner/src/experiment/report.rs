@@ -23,6 +23,16 @@ fn paper_minutes(env: &str, variant: &str) -> Option<f64> {
     }
 }
 
+/// Parameter counts of NerveNet's released checkpoints, where we have them (the paper gives
+/// none we could check); a sentence for the table's preamble.
+fn reference_counts(env: &str) -> &'static str {
+    if env == "centipede" {
+        " For scale, NerveNet's released CentipedeSix checkpoints count 71,473 (NerveNet policy, k=64) and 14,176 (MLP policy 64-64), to set beside our nervenet and mlp k=64 rows."
+    } else {
+        ""
+    }
+}
+
 /// The task's eval measure and whether lower is better.
 fn metric(env: &str) -> (&'static str, bool) {
     if env == "pr2" {
@@ -176,9 +186,9 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
     let _ = writeln!(s, "# {} sweep\n", sweep["preset"].as_str().unwrap_or("?"));
     let _ = writeln!(
         s,
-        "- machine: {}\n- command: `{}`\n- git revision: `{}`\n- {} steps per run, dims {}, {} seed(s), {} actors; eval: {} fresh episodes, seed 12345\n",
+        "- machine: {}\n- command(s): {}\n- git revision: `{}`\n- {} steps per run, dims {}, {} seed(s), {} actors; eval: {} fresh episodes, seed 12345",
         sweep["machine"].as_str().unwrap_or("?"),
-        sweep["command"].as_str().unwrap_or("?"),
+        commands(sweep),
         sweep["git_revision"].as_str().unwrap_or("?"),
         sweep["steps"],
         sweep["dims"],
@@ -186,6 +196,7 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         sweep["actors"],
         sweep["eval_episodes"]
     );
+    let _ = writeln!(s, "{}", completeness(sweep, by));
     let better = if lower {
         "lower is better"
     } else {
@@ -221,7 +232,8 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
     let _ = writeln!(s, "## The paper's table: parameters, time and result\n");
     let _ = writeln!(
         s,
-        "We count every trainable parameter: `policy_total` is the policy without the value net; the action model is the per-joint heads alone (A_u, or the shared output MLP of nervenet). The paper does not define its count.\n"
+        "We count every trainable parameter: `policy_total` is the policy without the value net; the action model is the per-joint heads alone (A_u, or the shared output MLP of nervenet). The paper does not define its count.{}\n",
+        reference_counts(env)
     );
     let _ = writeln!(
         s,
@@ -255,6 +267,70 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         let _ = writeln!(s, "- {line}");
     }
     s
+}
+
+/// Every command that ran in the sweep folder, as inline code.
+fn commands(sweep: &Value) -> String {
+    let list: Vec<String> = match sweep["commands"].as_array() {
+        Some(c) => c
+            .iter()
+            .filter_map(|c| c.as_str())
+            .map(String::from)
+            .collect(),
+        None => vec![sweep["command"].as_str().unwrap_or("?").to_string()],
+    };
+    list.iter()
+        .map(|c| format!("`{c}`"))
+        .collect::<Vec<_>>()
+        .join(", then ")
+}
+
+/// "- runs: n of m finished", naming the sweep's planned runs that have no result yet.
+fn completeness(sweep: &Value, by: &By) -> String {
+    let planned: Vec<String> = match sweep["runs"].as_array() {
+        Some(r) => r
+            .iter()
+            .filter_map(|r| r.as_str())
+            .map(String::from)
+            .collect(),
+        // Folders from before the run list: every k × seed × variant.
+        None => {
+            let seeds = sweep["seeds"].as_u64().unwrap_or(1);
+            let dims: Vec<u64> = sweep["dims"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(Value::as_u64)
+                .collect();
+            (1..=seeds)
+                .flat_map(|s| {
+                    dims.iter().flat_map(move |k| {
+                        VARIANTS.iter().map(move |v| format!("{}-k{k}-s{s}", v.0))
+                    })
+                })
+                .collect()
+        }
+    };
+    let done: std::collections::HashSet<&str> = by
+        .values()
+        .flatten()
+        .filter_map(|r| r["name"].as_str())
+        .collect();
+    let pending: Vec<&str> = planned
+        .iter()
+        .map(String::as_str)
+        .filter(|n| !done.contains(n))
+        .collect();
+    if pending.is_empty() {
+        format!("- runs: all {} finished\n", planned.len())
+    } else {
+        format!(
+            "- runs: **{} of {} finished**; not yet run: {}. Figures and verdicts below use the finished runs only.\n",
+            planned.len() - pending.len(),
+            planned.len(),
+            pending.join(", ")
+        )
+    }
 }
 
 fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
