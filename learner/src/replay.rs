@@ -315,5 +315,12 @@ fn picture(e: &EpisodeRecord, names: &[String], png: &Path) -> anyhow::Result<()
         "{} env {} seed {}: return {:.2} over {} steps (top view)",
         e.info.env_kind, e.info.env, e.info.seed, e.info.ret, e.info.length
     );
-    crate::experiment::plot::lines(png, &title, "x (m)", "y (m)", &series)
+    use crate::experiment::plot;
+    plot::lines(
+        png,
+        &title,
+        ("x (m)", &|x| plot::short(*x)),
+        "y (m)",
+        &series,
+    )
 }

@@ -51,11 +51,36 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
+/// A tick label with at most three significant digits: 1M, 250k, 0.012, -35.
+pub fn short(v: f64) -> String {
+    let a = v.abs();
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if a >= 1e6 {
+        format!("{}M", trim(format!("{:.2}", v / 1e6)))
+    } else if a >= 1e4 {
+        format!("{}k", trim(format!("{:.1}", v / 1e3)))
+    } else if a == 0.0 || a >= 100.0 {
+        format!("{v:.0}")
+    } else {
+        let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+        trim(format!("{v:.decimals$}"))
+    }
+}
+
+/// How an axis writes its ticks.
+pub type Ticks<'a> = &'a dyn Fn(&f64) -> String;
+
 /// Mean lines with a shaded min–max band per series.
 pub fn lines(
     path: &Path,
     title: &str,
-    x_label: &str,
+    (x_label, x_ticks): (&str, Ticks),
     y_label: &str,
     series: &[Series],
 ) -> anyhow::Result<()> {
@@ -75,6 +100,8 @@ pub fn lines(
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .x_label_formatter(x_ticks)
+        .y_label_formatter(&|y| short(*y))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -103,6 +130,7 @@ pub fn lines(
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
@@ -111,4 +139,24 @@ pub fn lines(
     root.present()
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn tick_labels_are_short() {
+        let s = super::short;
+        assert_eq!(
+            [
+                s(1e6),
+                s(250_000.0),
+                s(20_000.0),
+                s(0.0123),
+                s(-35.0),
+                s(0.0),
+                s(1.5)
+            ],
+            ["1M", "250k", "20k", "0.0123", "-35", "0", "1.5"]
+        );
+    }
 }

@@ -391,6 +391,22 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
     out
 }
 
+/// Iterations in the learning curves' moving mean: one iteration's mean return covers only
+/// the episodes that ended in it, so the raw curves of six k overlap as noise.
+const SMOOTH: usize = 10;
+
+/// The trailing moving mean over `w` points of the mean, low and high of each point.
+fn moving_mean(points: &[(f64, f64, f64, f64)], w: usize) -> Vec<(f64, f64, f64, f64)> {
+    (0..points.len())
+        .map(|i| {
+            let win = &points[i.saturating_sub(w - 1)..=i];
+            let n = win.len() as f64;
+            let avg = |g: fn(&(f64, f64, f64, f64)) -> f64| win.iter().map(g).sum::<f64>() / n;
+            (points[i].0, avg(|p| p.1), avg(|p| p.2), avg(|p| p.3))
+        })
+        .collect()
+}
+
 type Curves = BTreeMap<(String, u64, u64), Vec<f64>>;
 
 /// The feature-reduction figure per policy (learning curves across k, mean and min–max over
@@ -418,6 +434,9 @@ fn figures(
                     .push((*step as f64, mean, lo, hi));
             }
         }
+        for points in series.values_mut() {
+            *points = moving_mean(points, SMOOTH);
+        }
         if series.is_empty() {
             continue;
         }
@@ -432,12 +451,12 @@ fn figures(
         let file = format!("curves-{v}.png");
         super::plot::lines(
             &dir.join(&file),
-            &format!("{v}: mean return per iteration across k"),
-            "env steps",
+            &format!("{v}: mean return per iteration across k ({SMOOTH}-iteration moving mean)"),
+            ("env steps", &|x| super::plot::short(*x)),
             "mean episode return",
             &s,
         )?;
-        out.push((file, format!("Feature reduction, {v}: learning curves for each k (line: mean over seeds; band: min to max).")));
+        out.push((file, format!("Feature reduction, {v}: learning curves for each k (line: mean over seeds; band: min to max over seeds; both a moving mean over {SMOOTH} iterations).")));
     }
     let mut heads = Vec::new();
     for (v, label) in [
@@ -472,7 +491,7 @@ fn figures(
         super::plot::lines(
             &dir.join(&file),
             &format!("individual: linear against MLP heads ({mkey})"),
-            "log2 k",
+            ("k (log scale)", &|x| format!("{}", 2f64.powf(*x).round())),
             mkey,
             &heads,
         )?;
