@@ -197,6 +197,13 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         sweep["eval_episodes"]
     );
     let _ = writeln!(s, "{}", completeness(sweep, by));
+    let sum = |key: &str| -> f64 { by.values().flatten().map(|r| f(&r[key])).sum() };
+    let _ = writeln!(
+        s,
+        "Training time of the finished runs, summed: **wall {:.2} h, CPU {:.2} h** (learner and actors; eval and describe excluded; a run's time sums its starts).\n",
+        sum("wall_s") / 3600.0,
+        sum("cpu_s") / 3600.0
+    );
     let better = if lower {
         "lower is better"
     } else {
