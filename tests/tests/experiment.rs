@@ -104,6 +104,13 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     );
     let extended = finished(&out);
     assert_eq!(extended.len(), 9, "{extended:?}");
+    for (name, t) in &after {
+        let now = extended
+            .iter()
+            .find(|(n, _)| n == name)
+            .expect("still there");
+        assert_eq!(&now.1, t, "{name} was run again by the extension");
+    }
     assert!(extended.iter().any(|(n, _)| n == "individual-k8-s1"));
     let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(report.contains("--variants individual"), "{report}");

@@ -111,6 +111,50 @@ fn runs(dims: &[usize], seeds: usize, variants: &[usize]) -> Vec<Run> {
     out
 }
 
+fn dedup_keep_order(v: &mut Vec<usize>) {
+    let mut seen = std::collections::HashSet::new();
+    v.retain(|x| seen.insert(*x));
+}
+
+/// The variant names a sweep record covers (all four for folders from before `--variants`).
+pub(crate) fn sweep_variants(sweep: &Value) -> Vec<String> {
+    match sweep["variants"].as_array() {
+        Some(v) => v
+            .iter()
+            .filter_map(|v| v.as_str())
+            .map(String::from)
+            .collect(),
+        None => VARIANTS.iter().map(|v| v.0.to_string()).collect(),
+    }
+}
+
+/// The names of the runs a sweep record plans: its `runs`, or for folders from before that
+/// list, every seed × k × variant.
+pub(crate) fn planned_runs(sweep: &Value) -> Vec<String> {
+    if let Some(r) = sweep["runs"].as_array() {
+        return r
+            .iter()
+            .filter_map(|r| r.as_str())
+            .map(String::from)
+            .collect();
+    }
+    let dims: Vec<usize> = sweep["dims"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|k| k.as_u64().map(|k| k as usize))
+        .collect();
+    let seeds = sweep["seeds"].as_u64().unwrap_or(1) as usize;
+    let variants: Vec<usize> = sweep_variants(sweep)
+        .iter()
+        .filter_map(|n| VARIANTS.iter().position(|v| v.0 == n))
+        .collect();
+    runs(&dims, seeds, &variants)
+        .into_iter()
+        .map(|r| r.name)
+        .collect()
+}
+
 /// Indices into `VARIANTS` of the names given to `--variants` (all four by default).
 fn variant_indices(names: Option<&[String]>) -> anyhow::Result<Vec<usize>> {
     let Some(names) = names else {
@@ -146,10 +190,15 @@ fn extend_sweep(out: &Path, mut old: Value, new: &Value) -> anyhow::Result<Value
         old["preset"],
         old["steps"]
     );
-    // Folders from before `--variants` ran all four, under one command.
-    if old["variants"].is_null() {
-        old["variants"] = json!(VARIANTS.iter().map(|v| v.0).collect::<Vec<_>>());
-    }
+    anyhow::ensure!(
+        old["actors"] == new["actors"],
+        "{} was swept with --actors {}; its times are only comparable with the same count",
+        out.display(),
+        old["actors"]
+    );
+    // Folders from before `--variants` ran all four over their dims, under one command.
+    old["runs"] = json!(planned_runs(&old));
+    old["variants"] = json!(sweep_variants(&old));
     if old["commands"].is_null() {
         old["commands"] = json!([old["command"].clone()]);
     }
@@ -253,13 +302,15 @@ fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Re
 
 pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
     let p = preset(&a.preset)?;
-    let dims = a.dims.clone().unwrap_or_else(|| p.dims.clone());
+    let mut dims = a.dims.clone().unwrap_or_else(|| p.dims.clone());
+    dedup_keep_order(&mut dims);
     anyhow::ensure!(
         !dims.is_empty() && dims.iter().all(|k| *k >= 1),
         "--dims must list feature dims ≥ 1"
     );
     anyhow::ensure!(a.seeds >= 1, "--seeds must be at least 1");
-    let variants = variant_indices(a.variants.as_deref())?;
+    let mut variants = variant_indices(a.variants.as_deref())?;
+    dedup_keep_order(&mut variants);
     let steps = a.steps.unwrap_or(p.steps);
     let out = a
         .out
@@ -465,4 +516,33 @@ fn machine() -> String {
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     format!("{cores} cores, {cpu}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extending_an_old_sweep_keeps_its_planned_runs_and_refuses_other_steps() {
+        // A sweep.json from before `--variants`: no runs, variants or commands.
+        let old = json!({"preset": "paper-pr2", "steps": 1000, "actors": 2, "seeds": 1,
+            "dims": [64, 4], "command": "experiment --preset paper-pr2"});
+        let new = json!({"preset": "paper-pr2", "steps": 1000, "actors": 2, "seeds": 1,
+            "dims": [2], "variants": ["individual"], "runs": ["individual-k2-s1"],
+            "commands": ["experiment --preset paper-pr2 --dims 2 --variants individual"]});
+        let out = Path::new("sweep");
+        let merged = extend_sweep(out, old.clone(), &new).expect("same preset and steps");
+        let planned = planned_runs(&merged);
+        assert_eq!(planned.len(), 9, "{planned:?}");
+        assert!(planned.contains(&"nervenet-k4-s1".to_string()));
+        assert_eq!(planned.last().map(String::as_str), Some("individual-k2-s1"));
+        assert_eq!(merged["commands"].as_array().map(Vec::len), Some(2));
+        assert_eq!(merged["dims"], json!([64, 4, 2]));
+        let mut other = new.clone();
+        other["steps"] = json!(2000);
+        assert!(extend_sweep(out, old.clone(), &other).is_err());
+        other = new;
+        other["actors"] = json!(1);
+        assert!(extend_sweep(out, old, &other).is_err());
+    }
 }

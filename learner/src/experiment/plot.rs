@@ -51,7 +51,7 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
-/// A tick label with at most three significant digits: 1M, 250k, 0.012, -35.
+/// A short tick label: 1M, 250k, 2048, 0.0123, -35 (three significant digits below 100).
 pub fn short(v: f64) -> String {
     let a = v.abs();
     let trim = |s: String| {
@@ -61,7 +61,7 @@ pub fn short(v: f64) -> String {
             s
         }
     };
-    if a >= 1e6 {
+    if a >= 999_500.0 {
         format!("{}M", trim(format!("{:.2}", v / 1e6)))
     } else if a >= 1e4 {
         format!("{}k", trim(format!("{:.1}", v / 1e3)))

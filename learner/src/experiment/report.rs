@@ -137,12 +137,7 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     }
     let mut c = String::from("variant,k,step,seeds,mean_return,min_return,max_return\n");
     for ((v, k, step), xs) in &curves {
-        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-        let (lo, hi) = xs
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                (a.min(*x), b.max(*x))
-            });
+        let (mean, lo, hi) = spread(xs);
         let _ = writeln!(c, "{v},{k},{step},{},{mean},{lo},{hi}", xs.len());
     }
     std::fs::write(dir.join("curves.csv"), c)?;
@@ -170,6 +165,17 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
 
 type By<'a> = BTreeMap<(String, u64), Vec<&'a Value>>;
 
+/// The mean, minimum and maximum of `xs` (over seeds).
+fn spread(xs: &[f64]) -> (f64, f64, f64) {
+    let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+    let (lo, hi) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(*x), b.max(*x))
+        });
+    (mean, lo, hi)
+}
+
 /// The mean of `g` over the seeds' results `rs`.
 fn mean_of(rs: &[&Value], g: impl Fn(&Value) -> f64) -> f64 {
     rs.iter().map(|r| g(r)).sum::<f64>() / rs.len() as f64
@@ -186,12 +192,13 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
     let _ = writeln!(s, "# {} sweep\n", sweep["preset"].as_str().unwrap_or("?"));
     let _ = writeln!(
         s,
-        "- machine: {}\n- command(s): {}\n- git revision: `{}`\n- {} steps per run, dims {}, {} seed(s), {} actors; eval: {} fresh episodes, seed 12345",
+        "- machine: {}\n- command(s): {}\n- git revision: `{}`\n- {} steps per run; dims {}; variants {}; seeds 1 to {}; {} actors; eval: {} fresh episodes, seed 12345",
         sweep["machine"].as_str().unwrap_or("?"),
         commands(sweep),
         sweep["git_revision"].as_str().unwrap_or("?"),
         sweep["steps"],
         sweep["dims"],
+        super::sweep_variants(sweep).join(", "),
         sweep["seeds"],
         sweep["actors"],
         sweep["eval_episodes"]
@@ -294,30 +301,7 @@ fn commands(sweep: &Value) -> String {
 
 /// "- runs: n of m finished", naming the sweep's planned runs that have no result yet.
 fn completeness(sweep: &Value, by: &By) -> String {
-    let planned: Vec<String> = match sweep["runs"].as_array() {
-        Some(r) => r
-            .iter()
-            .filter_map(|r| r.as_str())
-            .map(String::from)
-            .collect(),
-        // Folders from before the run list: every k × seed × variant.
-        None => {
-            let seeds = sweep["seeds"].as_u64().unwrap_or(1);
-            let dims: Vec<u64> = sweep["dims"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(Value::as_u64)
-                .collect();
-            (1..=seeds)
-                .flat_map(|s| {
-                    dims.iter().flat_map(move |k| {
-                        VARIANTS.iter().map(move |v| format!("{}-k{k}-s{s}", v.0))
-                    })
-                })
-                .collect()
-        }
-    };
+    let planned = super::planned_runs(sweep);
     let done: std::collections::HashSet<&str> = by
         .values()
         .flatten()
@@ -429,12 +413,7 @@ fn figures(
         let mut series: BTreeMap<u64, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         for ((cv, k, step), xs) in curves {
             if cv == v {
-                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-                let (lo, hi) = xs
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                        (a.min(*x), b.max(*x))
-                    });
+                let (mean, lo, hi) = spread(xs);
                 series
                     .entry(*k)
                     .or_default()
@@ -479,12 +458,7 @@ fn figures(
         let points = by_k
             .into_iter()
             .map(|(k, xs)| {
-                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-                let (lo, hi) = xs
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                        (a.min(*x), b.max(*x))
-                    });
+                let (mean, lo, hi) = spread(&xs);
                 ((k as f64).log2(), mean, lo, hi)
             })
             .collect();
@@ -498,7 +472,14 @@ fn figures(
         super::plot::lines(
             &dir.join(&file),
             &format!("individual: linear against MLP heads ({mkey})"),
-            ("k (log scale)", &|x| format!("{}", 2f64.powf(*x).round())),
+            ("k (log scale)", &|x| {
+                // Ticks fall between the k's too; label the powers of two only.
+                if (x - x.round()).abs() < 1e-6 {
+                    format!("{}", 2f64.powf(x.round()))
+                } else {
+                    String::new()
+                }
+            }),
             mkey,
             &heads,
         )?;
