@@ -176,6 +176,19 @@ fn spread(xs: &[f64]) -> (f64, f64, f64) {
     (mean, lo, hi)
 }
 
+/// " (97 %)": the mean eval success rate (pr2: final distance within 0.05 m), where the task
+/// has one.
+fn success(rs: &[&Value]) -> String {
+    if rs.iter().all(|r| r["eval"]["success_rate"].is_number()) {
+        format!(
+            " ({:.0} %)",
+            100.0 * mean_of(rs, |r| f(&r["eval"]["success_rate"]))
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// The mean of `g` over the seeds' results `rs`.
 fn mean_of(rs: &[&Value], g: impl Fn(&Value) -> f64) -> f64 {
     rs.iter().map(|r| g(r)).sum::<f64>() / rs.len() as f64
@@ -218,7 +231,12 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
     };
     let _ = writeln!(
         s,
-        "## Feature reduction: final `{mkey}` by k ({better}; mean over seeds)\n"
+        "## Feature reduction: final `{mkey}` by k ({better}; mean over seeds{})\n",
+        if lower {
+            "; in brackets the success rate, final distance within 0.05 m"
+        } else {
+            ""
+        }
     );
     let _ = write!(s, "| policy |");
     for k in &ks {
@@ -230,7 +248,12 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         for k in &ks {
             match by.get(&(v.to_string(), *k)) {
                 Some(rs) => {
-                    let _ = write!(s, " {:.4} |", mean_of(rs, |r| f(&r["eval"][mkey])));
+                    let _ = write!(
+                        s,
+                        " {:.4}{} |",
+                        mean_of(rs, |r| f(&r["eval"][mkey])),
+                        success(rs)
+                    );
                 }
                 None => {
                     let _ = write!(s, " — |");
@@ -253,7 +276,16 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         s,
         "| policy | k | encoder | propagation | heads (action model) | log-std | policy_total | value | wall min / 1M | CPU min / 1M | paper min | {mkey} |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
-    for ((v, k), rs) in by {
+    // Rows in the variants' order, k from large to small.
+    let mut rows: Vec<(&(String, u64), &Vec<&Value>)> = by.iter().collect();
+    let order = |v: &str| {
+        VARIANTS
+            .iter()
+            .position(|x| x.0 == v)
+            .unwrap_or(VARIANTS.len())
+    };
+    rows.sort_by_key(|((v, k), _)| (order(v), std::cmp::Reverse(*k)));
+    for ((v, k), rs) in rows {
         let r = rs[0];
         let p = &r["params"];
         let per_m = 1e6 / f(&r["steps"]).max(1.0);
@@ -264,7 +296,7 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
         };
         let _ = writeln!(
             s,
-            "| {v} | {k} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {paper} | {:.4} |",
+            "| {v} | {k} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {paper} | {:.4}{} |",
             p["encoder"],
             p["propagation"],
             p["heads"],
@@ -273,7 +305,8 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
             p["value"],
             mean_of(rs, |r| f(&r["wall_s"])) * per_m / 60.0,
             mean_of(rs, |r| f(&r["cpu_s"])) * per_m / 60.0,
-            mean_of(rs, |r| f(&r["eval"][mkey]))
+            mean_of(rs, |r| f(&r["eval"][mkey])),
+            success(rs)
         );
     }
     let _ = writeln!(s, "\n## The paper's claims on our numbers\n");
