@@ -23,6 +23,14 @@ fn finished(out: &Path) -> Vec<(String, SystemTime)> {
     v
 }
 
+/// Every run finished in `before` is still there with the same `result.json` time.
+fn not_rerun(before: &[(String, SystemTime)], after: &[(String, SystemTime)]) {
+    for (name, t) in before {
+        let now = after.iter().find(|(n, _)| n == name).expect("still there");
+        assert_eq!(&now.1, t, "{name} was run again");
+    }
+}
+
 #[test]
 fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     let p = IoxPrefix::new("sweep");
@@ -55,10 +63,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     );
     let after = finished(&out);
     assert_eq!(after.len(), 8, "2 dims × 4 policies: {after:?}");
-    for (name, t) in &before {
-        let now = after.iter().find(|(n, _)| n == name).expect("still there");
-        assert_eq!(&now.1, t, "{name} was run again");
-    }
+    not_rerun(&before, &after);
     assert!(out.join("bin/ganglion-learner").exists() && out.join("bin/ganglion-actor").exists());
     let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for section in [
@@ -104,13 +109,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     );
     let extended = finished(&out);
     assert_eq!(extended.len(), 9, "{extended:?}");
-    for (name, t) in &after {
-        let now = extended
-            .iter()
-            .find(|(n, _)| n == name)
-            .expect("still there");
-        assert_eq!(&now.1, t, "{name} was run again by the extension");
-    }
+    not_rerun(&after, &extended);
     assert!(extended.iter().any(|(n, _)| n == "individual-k8-s1"));
     let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(report.contains("--variants individual"), "{report}");
