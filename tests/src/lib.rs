@@ -144,16 +144,23 @@ pub fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// Asserts that a finished process exited 0; the panic names `what` and quotes its stderr.
+#[track_caller]
+pub fn assert_ok(out: &Output, what: impl std::fmt::Display) {
+    assert!(
+        out.status.success(),
+        "{what} failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// `train` on pr2 individual k=4, seed 5, in `dir`, under prefix `p`; asserts success.
 pub fn train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Output {
     let out = train_command(p, dir, extra)
         .output()
         .expect("learner starts");
-    assert!(
-        out.status.success(),
-        "train {extra:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, format_args!("train {extra:?}"));
     out
 }
 

@@ -1,6 +1,6 @@
 //! The sweep command end to end: a miniature preset, its report, and resuming after a kill.
 
-use ganglion_tests::{IoxPrefix, signal, tmp};
+use ganglion_tests::{IoxPrefix, assert_ok, signal, tmp};
 use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant, SystemTime};
@@ -56,11 +56,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     let before = finished(&out);
     assert!(before.len() < 8, "the sweep finished before it was killed");
     let again = sweep(&p).output().expect("starts");
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
+    assert_ok(&again, "the resumed sweep");
     let after = finished(&out);
     assert_eq!(after.len(), 8, "2 dims × 4 policies: {after:?}");
     not_rerun(&before, &after);
@@ -102,11 +98,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         .args(["--dims", "8", "--variants", "individual"])
         .output()
         .expect("starts");
-    assert!(
-        more.status.success(),
-        "{}",
-        String::from_utf8_lossy(&more.stderr)
-    );
+    assert_ok(&more, "the extended sweep");
     let extended = finished(&out);
     assert_eq!(extended.len(), 9, "{extended:?}");
     not_rerun(&after, &extended);
@@ -128,7 +120,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         .arg(&out)
         .output()
         .expect("starts");
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_ok(&r, "report");
     assert_eq!(
         std::fs::read_to_string(out.join("report.md")).expect("rebuilt"),
         report

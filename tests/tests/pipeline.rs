@@ -5,8 +5,8 @@
 use ganglion_common::rollout::RolloutShape;
 use ganglion_common::wire::{self, RolloutHeader};
 use ganglion_tests::{
-    IoxPrefix, alive, checkpoint, last_json, same_tensors, signal, spawn_train, tmp, train,
-    wait_children, wait_iterations,
+    IoxPrefix, alive, assert_ok, checkpoint, last_json, same_tensors, signal, spawn_train, tmp,
+    train, wait_children, wait_iterations,
 };
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -63,8 +63,8 @@ fn a_killed_actor_is_respawned_and_the_run_completes() {
     wait_iterations(&dir, 2);
     signal(actors[0], libc::SIGKILL);
     let out = child.wait_with_output().expect("learner exits");
+    assert_ok(&out, "train with a killed actor");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
     let j = last_json(&out);
     assert_eq!(j["steps"], 40960);
     assert!(j["respawns"].as_u64().is_some_and(|n| n >= 1), "{j}");
@@ -161,8 +161,8 @@ fn rogue_samples_are_dropped_and_training_is_unaffected() {
     let child = spawn_train(&p, &d2, &["--steps", "20480", "--actors", "2"]);
     wait_iterations(&d2, 1);
     let (sent, out) = rogue(&p, &d2, || child.wait_with_output().expect("learner exits"));
+    assert_ok(&out, "train beside a rogue publisher");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
     let j = last_json(&out);
     assert!(
         j["dropped_samples"]
@@ -193,8 +193,7 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     wait_iterations(&dir, 3);
     signal(child.id(), libc::SIGINT);
     let out = child.wait_with_output().expect("learner exits");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "Ctrl-C must exit 0: {err}");
+    assert_ok(&out, "train stopped by Ctrl-C (it must exit 0)");
     let j = last_json(&out);
     assert_eq!(j["interrupted"], true, "{j}");
     assert!(

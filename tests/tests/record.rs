@@ -1,7 +1,9 @@
 //! Recordings through the real binaries, read back with the `mcap` crate and with Foxglove's
 //! Python reader rather than our own recording code; replay, verify, repair and bad files.
 
-use ganglion_tests::{IoxPrefix, bin, last_json, signal, tmp, wait_children, wait_iterations};
+use ganglion_tests::{
+    IoxPrefix, assert_ok, bin, last_json, signal, tmp, wait_children, wait_iterations,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -14,11 +16,7 @@ fn train(p: &IoxPrefix, dir: &Path, env: &str, args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("learner starts");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, format_args!("train --env {env}"));
     out
 }
 
@@ -115,10 +113,9 @@ fn recordings_read_back_with_the_mcap_crate_and_foxglove_python() {
         .arg(&files[0])
         .output()
         .expect("python3 runs");
-    assert!(
-        py.status.success(),
-        "Foxglove's reader failed (install it: pip install -r tests/py/requirements.txt): {}",
-        String::from_utf8_lossy(&py.stderr)
+    assert_ok(
+        &py,
+        "Foxglove's reader (install it: pip install -r tests/py/requirements.txt)",
     );
     let j: serde_json::Value = serde_json::from_slice(&py.stdout).expect("json");
     let r = &j[files[0].display().to_string()];
@@ -162,11 +159,7 @@ fn replay_verify_passes_on_both_robots_and_fails_on_an_altered_file() {
         );
         let eps = dir.join("episodes").display().to_string();
         let out = replay(&[&eps, "--verify", "--json"]);
-        assert!(
-            out.status.success(),
-            "{env}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_ok(&out, format_args!("{env}"));
         let j = last_json(&out);
         assert!(
             j["episodes"].as_u64().is_some_and(|n| n > 0),
@@ -181,11 +174,7 @@ fn replay_verify_passes_on_both_robots_and_fails_on_an_altered_file() {
             "--picture",
             &png.display().to_string(),
         ]);
-        assert!(
-            out.status.success(),
-            "{env}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_ok(&out, format_args!("{env}"));
         let bytes = std::fs::read(&png).expect("picture");
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{env}: not a PNG");
     }
@@ -258,18 +247,14 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
     std::thread::sleep(Duration::from_millis(150));
     signal(actor, libc::SIGKILL);
     let out = child.wait_with_output().expect("learner exits");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, "train with a killed actor");
     let killed = dir.join("episodes/actor-0-0-0000.mcap");
     assert!(
         mcaps(&dir.join("episodes")).len() >= 2,
         "the respawned actor writes its own file"
     );
     let r = replay(&[&killed.display().to_string(), "--json"]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_ok(&r, "replay of the killed recording");
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         err.contains("truncated") && err.contains("bytes lost"),
@@ -284,17 +269,9 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
         "--repair",
         &repaired.display().to_string(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, "replay --repair");
     let clean = replay(&[&repaired.display().to_string(), "--verify", "--json"]);
-    assert!(
-        clean.status.success(),
-        "{}",
-        String::from_utf8_lossy(&clean.stderr)
-    );
+    assert_ok(&clean, "replay --verify of the repaired file");
     assert!(!String::from_utf8_lossy(&clean.stderr).contains("warning"));
     assert_eq!(last_json(&clean)["episodes"], j["episodes"]);
     assert!(
@@ -309,11 +286,7 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
         .arg(&killed)
         .output()
         .expect("python3 runs");
-    assert!(
-        py.status.success(),
-        "{}",
-        String::from_utf8_lossy(&py.stderr)
-    );
+    assert_ok(&py, "read_mcap.py on the killed recording");
     let pj: serde_json::Value = serde_json::from_slice(&py.stdout).expect("json");
     assert!(
         pj[killed.display().to_string()]["counts"]["/episode"].as_u64() >= j["episodes"].as_u64()

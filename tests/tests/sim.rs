@@ -1,16 +1,12 @@
 //! The simulation seen from the command line: describe, rollout determinism, bench sim, errors.
 
-use ganglion_tests::{last_json, learner};
+use ganglion_tests::{assert_ok, last_json, learner};
 
 #[test]
 fn describe_json_gives_graph_and_layout() {
     for (env, nodes, edges, acts, obs) in [("pr2", 8, 7, 7, 69), ("centipede", 17, 16, 16, 145)] {
         let out = learner(&["describe", "--env", env, "--json"]);
-        assert!(
-            out.status.success(),
-            "{env}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_ok(&out, format_args!("{env}"));
         let j = last_json(&out);
         assert_eq!(j["nodes"].as_array().map(Vec::len), Some(nodes), "{env}");
         assert_eq!(j["edges"].as_array().map(Vec::len), Some(edges), "{env}");
@@ -53,11 +49,7 @@ fn same_seed_same_trajectory_in_two_processes() {
 #[test]
 fn bench_sim_smoke() {
     let out = learner(&["bench", "sim", "--steps", "50", "--repeats", "1", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, "bench sim");
     let j = last_json(&out);
     for env in ["pr2", "centipede"] {
         assert!(

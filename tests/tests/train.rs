@@ -1,6 +1,6 @@
 //! Training and evaluation through the real binary: a short run, its files, and its errors.
 
-use ganglion_tests::{last_json, learner, split_safetensors, tmp};
+use ganglion_tests::{assert_ok, last_json, learner, split_safetensors, tmp};
 use std::path::PathBuf;
 
 #[test]
@@ -27,11 +27,7 @@ fn short_train_then_eval() {
         &d,
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, "train");
     let j = last_json(&out);
     // 3000 steps round up to two whole iterations of 2048.
     assert_eq!(j["steps"], 4096);
@@ -62,11 +58,7 @@ fn short_train_then_eval() {
         "9",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out, "eval");
     let e = last_json(&out);
     for key in [
         "mean_return",
