@@ -309,7 +309,15 @@ fn markdown(sweep: &Value, env: &str, mkey: &str, lower: bool, by: &By) -> Strin
             success(rs)
         );
     }
-    let _ = writeln!(s, "\n## The paper's claims on our numbers\n");
+    let _ = writeln!(
+        s,
+        "\n## The paper's claims on our numbers\n\nOne result counts as worse than another when its `{mkey}` is {}; each claim names the figure or table that shows it.\n",
+        if lower {
+            "more than 25 % higher"
+        } else {
+            "more than 20 % lower"
+        }
+    );
     for line in claims(by, mkey, lower, &ks) {
         let _ = writeln!(s, "- {line}");
     }
@@ -371,46 +379,69 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
     let mut out = Vec::new();
     if let (Some(a), Some(b)) = (m("nervenet", kmin), m("nervenet", kmax)) {
         out.push(format!(
-            "NerveNet degrades as k shrinks (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {}",
+            "NerveNet degrades as k shrinks (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {} (curves-nervenet.png)",
             verdict(worse(a, b))
         ));
     }
-    if let (Some(a), Some(b)) = (m("individual", kmin), m("individual", kmax)) {
-        out.push(format!("The per-joint linear controllers do not degrade (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {}", verdict(!worse(a, b))));
+    let top = m("individual", kmax);
+    if let (Some(a), Some(b)) = (m("individual", kmin), top) {
+        out.push(format!("The per-joint linear controllers do not degrade (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {} (curves-individual.png)", verdict(!worse(a, b))));
     }
-    let pairs: Vec<(f64, f64)> = ks
+    let pairs: Vec<(u64, f64, f64)> = ks
         .iter()
-        .filter_map(|k| Some((m("individual", *k)?, m("individual-mlp-head", *k)?)))
+        .filter_map(|k| Some((*k, m("individual", *k)?, m("individual-mlp-head", *k)?)))
         .collect();
     if !pairs.is_empty() {
-        let ok = pairs.iter().all(|(l, h)| !worse(*l, *h));
+        let fails: Vec<String> = pairs
+            .iter()
+            .filter(|(_, l, h)| worse(*l, *h))
+            .map(|(k, l, h)| format!("k={k}: {l:.4} linear vs {h:.4} MLP"))
+            .collect();
+        let why = if fails.is_empty() {
+            String::new()
+        } else {
+            format!("; worse at {}", fails.join(", "))
+        };
         out.push(format!(
-            "Linear heads match MLP heads at every k ({} ks compared): {}",
+            "Linear heads match MLP heads at every k ({} ks compared{why}): {} (heads.png)",
             pairs.len(),
-            verdict(ok)
+            verdict(fails.is_empty())
         ));
     }
+    // The paper's tables set its method at a small k against the others at k=64; we take the
+    // smallest k whose `individual` run is no worse than its largest-k run (it still learns).
+    let Some(klearn) = ks
+        .iter()
+        .rev()
+        .copied()
+        .find(|k| matches!((m("individual", *k), top), (Some(a), Some(b)) if !worse(a, b)))
+    else {
+        return out;
+    };
+    out.push(format!(
+        "The smallest k at which `individual` still learns (no worse than at k={kmax}): k={klearn}; the two claims after this one use it"
+    ));
     let total = |v: &str, k: u64| {
         by.get(&(v.to_string(), k))
             .and_then(|rs| rs[0]["params"]["policy_total"].as_f64())
     };
     if let (Some(i), Some(mm), Some(n)) = (
-        total("individual", kmin),
+        total("individual", klearn),
         total("mlp", kmax),
         total("nervenet", kmax),
     ) {
-        out.push(format!("Far fewer parameters: individual k={kmin} has {i} against mlp k={kmax} {mm} and nervenet k={kmax} {n}: {}", verdict(i < mm && i < n)));
+        out.push(format!("Far fewer parameters: individual k={klearn} has {i} against mlp k={kmax} {mm} and nervenet k={kmax} {n}: {} (the table's policy_total)", verdict(i < mm && i < n)));
     }
     let wall = |v: &str, k: u64| {
         by.get(&(v.to_string(), k))
             .map(|rs| mean_of(rs, |r| f(&r["wall_s"])))
     };
     if let (Some(i), Some(mm), Some(n)) = (
-        wall("individual", kmin),
+        wall("individual", klearn),
         wall("mlp", kmax),
         wall("nervenet", kmax),
     ) {
-        out.push(format!("Trains faster: wall {i:.0} s (individual k={kmin}) against {mm:.0} s (mlp k={kmax}) and {n:.0} s (nervenet k={kmax}): {}", verdict(i < mm && i < n)));
+        out.push(format!("Trains faster: wall {i:.0} s (individual k={klearn}) against {mm:.0} s (mlp k={kmax}) and {n:.0} s (nervenet k={kmax}): {} (the table's wall minutes)", verdict(i < mm && i < n)));
     }
     out
 }
