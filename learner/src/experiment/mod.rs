@@ -335,25 +335,12 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
     write_json(&out.join("sweep.json"), &sweep)?;
     let (learner, actor) = pinned_binaries(&out)?;
     signals::install();
-    let t0 = Instant::now();
-    let mut done_now = 0usize;
     for (i, run) in all.iter().enumerate() {
         let dir = out.join("runs").join(&run.name);
         if dir.join("result.json").exists() {
             continue;
         }
-        let remaining = all
-            .iter()
-            .filter(|r| !out.join("runs").join(&r.name).join("result.json").exists())
-            .count();
-        let eta = if done_now > 0 {
-            format!(
-                ", about {:.0} min left",
-                t0.elapsed().as_secs_f64() / done_now as f64 * remaining as f64 / 60.0
-            )
-        } else {
-            String::new()
-        };
+        let (remaining, eta) = time_left(&out, &all);
         eprintln!(
             "[{}/{}] {} ({remaining} runs to go{eta})",
             i + 1,
@@ -364,10 +351,41 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         if signals::stop_requested() {
             anyhow::bail!("interrupted; run the same command again to resume the sweep");
         }
-        done_now += 1;
     }
     eprintln!("all {} runs finished; writing the report", all.len());
     report(&out)
+}
+
+/// The unfinished runs and, once some run has finished, an estimate of the time they need:
+/// each is priced at the mean wall time of the finished runs of its variant and k, else of its
+/// variant, else of all (a graph net at k=64 costs ten times an MLP).
+fn time_left(out: &Path, all: &[Run]) -> (usize, String) {
+    let wall = |r: &Run| {
+        read_json(&out.join("runs").join(&r.name).join("result.json"))
+            .and_then(|j| j["wall_s"].as_f64())
+    };
+    let done: Vec<(&Run, f64)> = all.iter().filter_map(|r| Some((r, wall(r)?))).collect();
+    let mean = |keep: &dyn Fn(&Run) -> bool| {
+        let xs: Vec<f64> = done
+            .iter()
+            .filter(|(r, _)| keep(r))
+            .map(|(_, w)| *w)
+            .collect();
+        (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+    };
+    let todo: Vec<&Run> = all.iter().filter(|r| wall(r).is_none()).collect();
+    if done.is_empty() {
+        return (todo.len(), String::new());
+    }
+    let secs: f64 = todo
+        .iter()
+        .filter_map(|t| {
+            mean(&|r| r.variant == t.variant && r.k == t.k)
+                .or_else(|| mean(&|r| r.variant == t.variant))
+                .or_else(|| mean(&|_| true))
+        })
+        .sum();
+    (todo.len(), format!(", about {:.0} min left", secs / 60.0))
 }
 
 fn one_run(
@@ -521,6 +539,28 @@ fn machine() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn time_left_prices_a_run_by_its_variant_and_k() {
+        let out = std::env::temp_dir().join(format!("ganglion-eta-{}", std::process::id()));
+        let all = runs(&[64, 4], 1, &[0, 1]);
+        assert_eq!(time_left(&out, &all), (4, String::new()));
+        for (name, wall) in [
+            ("mlp-k64-s1", 60.0),
+            ("nervenet-k64-s1", 600.0),
+            ("mlp-k4-s1", 30.0),
+        ] {
+            let dir = out.join("runs").join(name);
+            std::fs::create_dir_all(&dir).expect("tmp");
+            write_json(&dir.join("result.json"), &json!({"wall_s": wall})).expect("write");
+        }
+        // nervenet-k4 has no finished twin at k=4, so it costs what nervenet-k64 took.
+        assert_eq!(
+            time_left(&out, &all),
+            (1, ", about 10 min left".to_string())
+        );
+        let _ = std::fs::remove_dir_all(&out);
+    }
 
     #[test]
     fn extending_an_old_sweep_keeps_its_planned_runs_and_refuses_other_steps() {
