@@ -364,22 +364,24 @@ fn time_left(out: &Path, all: &[Run]) -> (usize, String) {
         read_json(&out.join("runs").join(&r.name).join("result.json"))
             .and_then(|j| j["wall_s"].as_f64())
     };
-    let done: Vec<(&Run, f64)> = all.iter().filter_map(|r| Some((r, wall(r)?))).collect();
+    let (done, todo): (Vec<(&Run, Option<f64>)>, _) = all
+        .iter()
+        .map(|r| (r, wall(r)))
+        .partition(|(_, w)| w.is_some());
     let mean = |keep: &dyn Fn(&Run) -> bool| {
         let xs: Vec<f64> = done
             .iter()
             .filter(|(r, _)| keep(r))
-            .map(|(_, w)| *w)
+            .filter_map(|(_, w)| *w)
             .collect();
         (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
     };
-    let todo: Vec<&Run> = all.iter().filter(|r| wall(r).is_none()).collect();
     if done.is_empty() {
         return (todo.len(), String::new());
     }
     let secs: f64 = todo
         .iter()
-        .filter_map(|t| {
+        .filter_map(|(t, _)| {
             mean(&|r| r.variant == t.variant && r.k == t.k)
                 .or_else(|| mean(&|r| r.variant == t.variant))
                 .or_else(|| mean(&|_| true))
