@@ -376,16 +376,28 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
         ks.last().copied().unwrap_or(0),
     );
     let verdict = |ok: bool| if ok { "**holds**" } else { "**does not hold**" };
+    let untested =
+        |claim: &str, needs: String| format!("{claim}: **not tested** here (needs {needs})");
     let mut out = Vec::new();
     if let (Some(a), Some(b)) = (m("nervenet", kmin), m("nervenet", kmax)) {
         out.push(format!(
             "NerveNet degrades as k shrinks (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {} (curves-nervenet.png)",
             verdict(worse(a, b))
         ));
+    } else {
+        out.push(untested(
+            "NerveNet degrades as k shrinks",
+            format!("nervenet at k={kmin} and k={kmax}"),
+        ));
     }
     let top = m("individual", kmax);
     if let (Some(a), Some(b)) = (m("individual", kmin), top) {
         out.push(format!("The per-joint linear controllers do not degrade (k={kmin}: {a:.4} vs k={kmax}: {b:.4}): {} (curves-individual.png)", verdict(!worse(a, b))));
+    } else {
+        out.push(untested(
+            "The per-joint linear controllers do not degrade",
+            format!("individual at k={kmin} and k={kmax}"),
+        ));
     }
     let pairs: Vec<(u64, f64, f64)> = ks
         .iter()
@@ -407,6 +419,11 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
             pairs.len(),
             verdict(fails.is_empty())
         ));
+    } else {
+        out.push(untested(
+            "Linear heads match MLP heads",
+            "individual and individual-mlp-head at one k".into(),
+        ));
     }
     // The paper's tables set its method at a small k against the others at k=64; we take the
     // smallest k whose `individual` run is no worse than its largest-k run (it still learns).
@@ -416,33 +433,46 @@ fn claims(by: &By, mkey: &str, lower: bool, ks: &[u64]) -> Vec<String> {
         .copied()
         .find(|k| matches!((m("individual", *k), top), (Some(a), Some(b)) if !worse(a, b)))
     else {
+        out.push(untested(
+            "Fewer parameters and faster training",
+            format!("individual at k={kmax} to judge which k still learns"),
+        ));
         return out;
     };
     out.push(format!(
         "The smallest k at which `individual` still learns (no worse than at k={kmax}): k={klearn}; the two claims after this one use it"
     ));
-    let total = |v: &str, k: u64| {
-        by.get(&(v.to_string(), k))
-            .and_then(|rs| rs[0]["params"]["policy_total"].as_f64())
+    // Each is judged against mlp and nervenet at k_max apart: one can hold and the other not.
+    let against = |claim: &str, unit: &str, of: &dyn Fn(&[&Value]) -> f64| {
+        let at = |v: &str, k: u64| by.get(&(v.to_string(), k)).map(|rs| of(rs));
+        let i = at("individual", klearn)?;
+        let parts: Vec<String> = ["mlp", "nervenet"]
+            .iter()
+            .filter_map(|v| {
+                let x = at(v, kmax)?;
+                Some(format!(
+                    "against {v} k={kmax} ({x:.0}{unit}) {}",
+                    verdict(i < x)
+                ))
+            })
+            .collect();
+        (!parts.is_empty()).then(|| {
+            format!(
+                "{claim}: individual k={klearn} ({i:.0}{unit}) {}",
+                parts.join(", ")
+            )
+        })
     };
-    if let (Some(i), Some(mm), Some(n)) = (
-        total("individual", klearn),
-        total("mlp", kmax),
-        total("nervenet", kmax),
-    ) {
-        out.push(format!("Far fewer parameters: individual k={klearn} has {i} against mlp k={kmax} {mm} and nervenet k={kmax} {n}: {} (the table's policy_total)", verdict(i < mm && i < n)));
-    }
-    let wall = |v: &str, k: u64| {
-        by.get(&(v.to_string(), k))
-            .map(|rs| mean_of(rs, |r| f(&r["wall_s"])))
-    };
-    if let (Some(i), Some(mm), Some(n)) = (
-        wall("individual", klearn),
-        wall("mlp", kmax),
-        wall("nervenet", kmax),
-    ) {
-        out.push(format!("Trains faster: wall {i:.0} s (individual k={klearn}) against {mm:.0} s (mlp k={kmax}) and {n:.0} s (nervenet k={kmax}): {} (the table's wall minutes)", verdict(i < mm && i < n)));
-    }
+    out.extend(against(
+        "Far fewer parameters (the table's policy_total)",
+        "",
+        &|rs| f(&rs[0]["params"]["policy_total"]),
+    ));
+    out.extend(against(
+        "Trains faster (the table's wall minutes)",
+        " s",
+        &|rs| mean_of(rs, |r| f(&r["wall_s"])),
+    ));
     out
 }
 
