@@ -7,6 +7,7 @@
 //! learner's side, and on the actor's the wake-up, the receive and the checksum verification
 //! before the parameters are used.
 
+use super::median;
 use ganglion_common::norm::RunningStats;
 use ganglion_common::wire::{self, WeightsHeader};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -16,11 +17,6 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 const OBS_DIM: usize = 69;
-
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    xs[xs.len() / 2]
-}
 
 pub fn ipc(floats: usize, repeats: usize, as_json: bool) -> anyhow::Result<()> {
     anyhow::ensure!(
