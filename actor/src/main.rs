@@ -49,7 +49,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     signals::install();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(Exit::Done) => ExitCode::SUCCESS,
+        // Recordings are finished (the actor was dropped) before the process exits.
+        Ok(Exit::Restart) => ExitCode::from(wire::RESTART_EXIT_CODE),
         Err(e) => {
             eprintln!("ganglion-actor: error: {e:#}");
             ExitCode::FAILURE
@@ -57,7 +59,15 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// How the actor ends when nothing went wrong.
+enum Exit {
+    /// The learner said stop, or a signal came.
+    Done,
+    /// The learner told this actor to restart.
+    Restart,
+}
+
+fn run(cli: Cli) -> anyhow::Result<Exit> {
     if let Some(ppid) = std::env::var("GANGLION_PARENT_PID")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -148,7 +158,7 @@ struct Actor {
 }
 
 impl Actor {
-    fn serve(mut self) -> anyhow::Result<()> {
+    fn serve(mut self) -> anyhow::Result<Exit> {
         let run = self.run_id.clone();
         let node = wire::node(&format!("ganglion-actor-{run}-{}", self.slot))?;
         let weights = wire::weights(&node, &run, self.slots)?
@@ -191,20 +201,31 @@ impl Actor {
         let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
         let mut last_heard = Instant::now();
         let mut done_version: Option<u64> = None;
+        let fault = FaultPoint::from_env(self.slot, self.incarnation)?;
+        let restart_id = wire::ev_restart(self.slot as usize);
+        let mut sent: u32 = 0;
         loop {
-            let mut stop = false;
+            let (mut stop, mut restart) = (false, false);
             let _ = waitset.wait_and_process_once_with_timeout(
                 |_| {
                     let _ = listener.try_wait(|ev| {
                         last_heard = Instant::now();
                         stop |= ev.id == wire::EV_STOP;
+                        restart |= ev.id == restart_id;
                     });
                     CallbackProgression::Continue
                 },
                 wire::TICK,
             );
+            if restart {
+                eprintln!(
+                    "ganglion-actor {}: the learner refused a rollout of this actor (incarnation {}), so its envs are ahead of the learner's; exiting for a fresh actor to take the slot",
+                    self.slot, self.incarnation
+                );
+                return Ok(Exit::Restart);
+            }
             if stop || signals::stop_requested() {
-                return Ok(());
+                return Ok(Exit::Done);
             }
             if last_heard.elapsed() > wire::LEARNER_SILENCE
                 && (!wire::node_alive(&learner)?
@@ -247,15 +268,18 @@ impl Actor {
             *out.user_header_mut() = RolloutHeader::new(
                 tag,
                 self.slot,
-                self.incarnation,
+                (self.incarnation, sent),
                 h.version,
                 self.first_env,
                 shape,
             );
+            fault.before_send(sent + 1);
             let reached = out
                 .send()
                 .map_err(|e| anyhow::anyhow!("rollout send: {e:?}"))?;
             let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
+            sent += 1;
+            fault.after_send(sent);
             if reached == 0 {
                 eprintln!(
                     "ganglion-actor {}: rollout for version {} reached no learner",
@@ -263,6 +287,76 @@ impl Actor {
                 );
             }
             done_version = Some(h.version);
+        }
+    }
+}
+
+/// Test-only faults, from `GANGLION_FAULT_ACTOR`: a comma-separated list of
+/// - `exit:SLOT:N`: the actor of slot SLOT exits (code 86, as a crash would) right after
+///   sending its N-th rollout;
+/// - `delay:SLOT:N:MS`: the actor of slot SLOT waits MS milliseconds before sending its N-th.
+///
+/// Only the first actor of a slot at a learner start is affected, so its successor runs
+/// normally. Together they let a test kill an actor after its send while the learner still
+/// waits for the other slots of that version.
+#[derive(Default)]
+struct FaultPoint {
+    exit_after: Option<u32>,
+    delay_before: Option<(u32, std::time::Duration)>,
+}
+
+impl FaultPoint {
+    const VAR: &str = "GANGLION_FAULT_ACTOR";
+
+    fn from_env(slot: u32, incarnation: u32) -> anyhow::Result<Self> {
+        let mut f = FaultPoint::default();
+        let Ok(v) = std::env::var(Self::VAR) else {
+            return Ok(f);
+        };
+        let first = incarnation.is_multiple_of(wire::INCARNATIONS_PER_START);
+        for item in v.split(',') {
+            let bad = || {
+                anyhow::anyhow!(
+                    "{}: `{item}` is not exit:SLOT:N or delay:SLOT:N:MS",
+                    Self::VAR
+                )
+            };
+            let parts: Vec<u32> = item
+                .split(':')
+                .skip(1)
+                .map(str::parse)
+                .collect::<Result<_, _>>()
+                .map_err(|_| bad())?;
+            let mine = first && parts.first() == Some(&slot);
+            match (item.split(':').next(), parts.as_slice()) {
+                (Some("exit"), [_, n]) => f.exit_after = f.exit_after.or(mine.then_some(*n)),
+                (Some("delay"), [_, n, ms]) if mine => {
+                    f.delay_before = Some((*n, std::time::Duration::from_millis(u64::from(*ms))));
+                }
+                (Some("delay"), [_, _, _]) => {}
+                _ => return Err(bad()),
+            }
+        }
+        Ok(f)
+    }
+
+    /// Before rollout `n` (1-based) is sent.
+    fn before_send(&self, n: u32) {
+        if let Some((at, pause)) = self.delay_before
+            && at == n
+        {
+            std::thread::sleep(pause);
+        }
+    }
+
+    /// After rollout `n` was sent.
+    fn after_send(&self, n: u32) {
+        if self.exit_after == Some(n) {
+            eprintln!(
+                "ganglion-actor: {} fault point: exiting after rollout {n}",
+                Self::VAR
+            );
+            std::process::exit(86);
         }
     }
 }

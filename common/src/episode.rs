@@ -7,7 +7,7 @@
 //! run continue exactly where the interrupted one stopped.
 
 use crate::checkpoint::Checkpoint;
-use crate::rollout::Rollout;
+use crate::rollout::{Rollout, RolloutShape};
 
 /// One env's place in its episode.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -37,6 +37,9 @@ pub struct EnvTracker {
     pub cursors: Vec<EnvCursor>,
     /// Return of the episode in progress, per env.
     ret: Vec<f64>,
+    /// The observation each env's last rollout ended on, where known: its next rollout must
+    /// begin there, bit for bit (`None` for envs that restarted since).
+    next_obs: Vec<Option<Vec<f32>>>,
     n_act: usize,
 }
 
@@ -49,8 +52,31 @@ impl EnvTracker {
         EnvTracker {
             cursors: vec![EnvCursor::fresh(0); n_envs],
             ret: vec![0.0; n_envs],
+            next_obs: vec![None; n_envs],
             n_act,
         }
+    }
+
+    /// The first env of `first_env..` whose observation at the start of `payload` (a rollout
+    /// buffer of `shape`) is not the one its last rollout ended on. Such an env is not where
+    /// the cursors say, so the rollout must not be used.
+    pub fn discontinuity(
+        &self,
+        first_env: usize,
+        shape: RolloutShape,
+        payload: &[f32],
+    ) -> Option<usize> {
+        let d = shape.obs_dim;
+        (0..shape.n_envs).find_map(|e| {
+            let prev = self.next_obs.get(first_env + e)?.as_ref()?;
+            let first = payload.get(e * shape.n_steps * d..(e * shape.n_steps + 1) * d)?;
+            let same = prev.len() == d
+                && prev
+                    .iter()
+                    .zip(first)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+            (!same).then_some(first_env + e)
+        })
     }
 
     /// Envs `envs` restarted from scratch (their actor was respawned `restart` times).
@@ -58,15 +84,17 @@ impl EnvTracker {
         for e in envs {
             self.cursors[e] = EnvCursor::fresh(restart);
             self.ret[e] = 0.0;
+            self.next_obs[e] = None;
         }
     }
 
     /// Advances every cursor through `r` and returns the (return, length) of every episode
     /// that ended in it.
     pub fn track(&mut self, r: &Rollout) -> Vec<(f64, usize)> {
-        let a = self.n_act;
+        let (a, d) = (self.n_act, r.shape.obs_dim);
         let mut done = Vec::new();
         for e in 0..r.shape.n_envs {
+            self.next_obs[e] = Some(r.next_obs()[e * d..(e + 1) * d].to_vec());
             let c = &mut self.cursors[e];
             for t in 0..r.shape.n_steps {
                 let i = r.idx(e, t);
@@ -102,6 +130,16 @@ impl EnvTracker {
         ck.f32s.insert(
             "envs.actions".into(),
             c.iter().flat_map(|c| c.actions.iter().copied()).collect(),
+        );
+        let known = self
+            .next_obs
+            .iter()
+            .map(|o| u64::from(o.is_some()))
+            .collect();
+        ck.u64s.insert("envs.next_obs_known".into(), known);
+        ck.f32s.insert(
+            "envs.next_obs".into(),
+            self.next_obs.iter().flatten().flatten().copied().collect(),
         );
     }
 
@@ -152,7 +190,43 @@ impl EnvTracker {
         Ok(EnvTracker {
             cursors,
             ret,
+            next_obs: load_next_obs(ck, n_envs)?,
             n_act,
         })
     }
+}
+
+/// The `envs.next_obs*` tensors of `ck`: all unknown in checkpoints written before they existed.
+fn load_next_obs(ck: &Checkpoint, n_envs: usize) -> Result<Vec<Option<Vec<f32>>>, CursorError> {
+    let (Some(known), Some(obs)) = (
+        ck.u64s.get("envs.next_obs_known"),
+        ck.f32s.get("envs.next_obs"),
+    ) else {
+        return Ok(vec![None; n_envs]);
+    };
+    let n_known = known.iter().filter(|k| **k == 1).count();
+    if known.len() != n_envs || known.iter().any(|k| *k > 1) {
+        return Err(CursorError(format!(
+            "envs.next_obs_known: not {n_envs} flags of 0 or 1"
+        )));
+    }
+    if n_known == 0 {
+        return Ok(vec![None; n_envs]);
+    }
+    if !obs.len().is_multiple_of(n_known) {
+        return Err(CursorError(format!(
+            "envs.next_obs holds {} floats, not a multiple of its {n_known} known envs",
+            obs.len()
+        )));
+    }
+    let d = obs.len() / n_known;
+    let mut rows = obs.chunks_exact(d);
+    Ok(known
+        .iter()
+        .map(|k| {
+            (*k == 1)
+                .then(|| rows.next().map(<[f32]>::to_vec))
+                .flatten()
+        })
+        .collect())
 }

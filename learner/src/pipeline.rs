@@ -5,6 +5,7 @@
 //! sample that fails is dropped, counted and logged, and never enters a batch.
 
 use crate::supervisor::{self, Event, Launch, Supervisor};
+use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::Normaliser;
 use ganglion_common::rollout::{Rollout, RolloutShape};
 use ganglion_common::signals;
@@ -67,9 +68,31 @@ struct Book {
     /// Incarnation the learner expects per slot, and the one whose envs its cursors follow.
     current: Vec<u32>,
     used: Vec<u32>,
+    /// Rollouts of `used` the cursors went through.
+    taken: Vec<u32>,
     live: Vec<bool>,
     dropped: u64,
     respawns: u64,
+}
+
+/// A dropped rollout: why, and whether its actor must restart (its envs moved on without the
+/// learner).
+struct Refused {
+    why: Reject,
+    restart: bool,
+}
+
+impl Refused {
+    fn drop(why: Reject) -> Self {
+        Refused {
+            why,
+            restart: false,
+        }
+    }
+
+    fn restart(why: Reject) -> Self {
+        Refused { why, restart: true }
+    }
 }
 
 impl Pipeline {
@@ -131,6 +154,7 @@ impl Pipeline {
                 current: vec![a.first_incarnation; a.slots],
                 // The learner's cursors describe the envs of each slot's first incarnation.
                 used: vec![a.first_incarnation; a.slots],
+                taken: vec![0; a.slots],
                 live: vec![false; a.slots],
                 dropped: 0,
                 respawns: 0,
@@ -161,6 +185,7 @@ impl Pipeline {
         params: &[f32],
         norm: &Normaliser,
         shape: RolloutShape,
+        tracker: &EnvTracker,
         log: &mut dyn FnMut(&str),
     ) -> Result<Batch, Halt> {
         let (ports, book) = (&self.ports, &mut self.book);
@@ -204,27 +229,43 @@ impl Pipeline {
                 .map_err(|e| anyhow::anyhow!("rollout receive: {e:?}"))?
             {
                 let h = *s.user_header();
-                match book.accept(&h, version, per_actor, s.payload(), &got) {
+                match book.accept(&h, version, per_actor, s.payload(), &got, tracker) {
                     Ok(slot) => {
+                        if got[slot] {
+                            log(&format!(
+                                "actor {slot}'s new incarnation {} sent version {version} too: its rollout replaces its predecessor's, whose envs are gone",
+                                h.incarnation
+                            ));
+                        }
                         let first = slot * book.envs_per_actor;
                         batch.rollout.place(first, per_actor, s.payload());
-                        if book.used[slot] != h.incarnation {
+                        let envs = first..first + book.envs_per_actor;
+                        // A rollout of a newer incarnation may replace one already placed.
+                        batch.restarted.retain(|(r, _)| *r != envs);
+                        if h.seq == 0 && book.used[slot] != h.incarnation {
                             // Another actor took the slot: its envs started as `env_start` says.
-                            let envs = first..first + book.envs_per_actor;
                             let restart = match wire::env_start(h.incarnation, false) {
                                 wire::EnvStart::Fresh(r) => r,
                                 wire::EnvStart::Restore => 0,
                             };
                             batch.restarted.push((envs, restart));
-                            book.used[slot] = h.incarnation;
                         }
+                        book.follow(slot, h.incarnation);
                         got[slot] = true;
                     }
-                    Err(why) => {
+                    Err(Refused { why, restart }) => {
                         book.dropped += 1;
+                        let then = if restart {
+                            let _ = ports
+                                .notifier
+                                .notify_with_custom_event_id(wire::ev_restart(h.actor as usize));
+                            "; its envs are now ahead of the learner's cursors, so it is told to restart"
+                        } else {
+                            ""
+                        };
                         log(&format!(
-                            "dropped a rollout (actor {}, version {}): {why}",
-                            h.actor, h.version
+                            "dropped a rollout (actor {}, incarnation {}, rollout {}, version {}): {why}{then}",
+                            h.actor, h.incarnation, h.seq, h.version
                         ));
                     }
                 }
@@ -255,6 +296,13 @@ impl Ports {
 
 impl Book {
     /// The slot of a valid rollout of `version`, or why it is dropped.
+    ///
+    /// The learner's cursors follow one incarnation per slot (`used`) through an unbroken run
+    /// of its rollouts (`taken` of them so far; the header's `seq` numbers them). When that run
+    /// breaks (a rollout went missing, the next one is refused, or one does not start where the
+    /// last ended), the actor's envs are ahead of the cursors: it is refused with `restart`,
+    /// and a fresh actor takes the slot. A new incarnation's first rollout replaces one of an
+    /// older incarnation already placed for this version.
     fn accept(
         &mut self,
         h: &RolloutHeader,
@@ -262,31 +310,63 @@ impl Book {
         shape: RolloutShape,
         payload: &[f32],
         got: &[bool],
-    ) -> Result<usize, Reject> {
+        tracker: &EnvTracker,
+    ) -> Result<usize, Refused> {
         let slot = h.actor as usize;
         if slot >= self.slots {
-            return Err(Reject::Actor(h.actor));
+            return Err(Refused::drop(Reject::Actor(h.actor)));
         }
-        h.check(
-            self.tag,
-            version,
-            slot * self.envs_per_actor,
-            shape,
-            payload,
-        )?;
         if h.incarnation < self.current[slot] {
-            return Err(Reject::Incarnation {
+            return Err(Refused::drop(Reject::Incarnation {
                 got: h.incarnation,
                 current: self.current[slot],
+            }));
+        }
+        let first = slot * self.envs_per_actor;
+        let follows = h.incarnation == self.used[slot];
+        let expected = if follows { self.taken[slot] } else { 0 };
+        // A rollout numbered as the next one of the slot's actor: refusing it leaves that
+        // actor's envs ahead of the cursors, since it never sends it again.
+        let next = h.seq == expected;
+        if let Err(why) = h.check(self.tag, version, first, shape, payload) {
+            return Err(if next {
+                Refused::restart(why)
+            } else {
+                Refused::drop(why)
             });
         }
-        if got[slot] {
-            return Err(Reject::Duplicate(version));
+        if h.seq != expected {
+            let gap = Reject::Gap {
+                got: h.seq,
+                expected,
+            };
+            // Below: an old or foreign sample. Above: rollouts of this actor went missing.
+            return Err(if h.seq < expected {
+                Refused::drop(gap)
+            } else {
+                Refused::restart(gap)
+            });
+        }
+        if follows && got[slot] {
+            return Err(Refused::drop(Reject::Duplicate(version)));
+        }
+        if follows && let Some(env) = tracker.discontinuity(first, shape, payload) {
+            return Err(Refused::restart(Reject::Discontinuity(env)));
         }
         // A newer incarnation than we spawned: an actor started by hand took the slot.
         self.current[slot] = h.incarnation;
         self.live[slot] = true;
         Ok(slot)
+    }
+
+    /// The cursors of `slot` now follow `incarnation`, through one more of its rollouts.
+    fn follow(&mut self, slot: usize, incarnation: u32) {
+        if self.used[slot] == incarnation {
+            self.taken[slot] += 1;
+        } else {
+            self.used[slot] = incarnation;
+            self.taken[slot] = 1;
+        }
     }
 
     fn supervision(&mut self, log: &mut dyn FnMut(&str)) -> anyhow::Result<()> {

@@ -192,7 +192,11 @@ fn supervise(
             });
             // Dead-node detection: release what the dead actor held in shared memory.
             let _ = node.try_cleanup_dead_nodes();
-            s.quick_deaths = if s.started.elapsed() < QUICK_DEATH {
+            // An actor the learner told to restart did nothing wrong.
+            let told = status.code() == Some(i32::from(wire::RESTART_EXIT_CODE));
+            s.quick_deaths = if told {
+                s.quick_deaths
+            } else if s.started.elapsed() < QUICK_DEATH {
                 s.quick_deaths + 1
             } else {
                 0

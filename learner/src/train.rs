@@ -63,24 +63,38 @@ enum Collector {
     Actors(Box<Pipeline>),
 }
 
+/// The weights one iteration collects with.
+struct Weights<'a> {
+    version: u64,
+    policy: &'a Policy,
+    params: &'a [f32],
+    norm: &'a Normaliser,
+}
+
 impl Collector {
+    /// One rollout of every env with `w`; actors' rollouts must continue where `tracker`'s
+    /// envs are.
     fn collect(
         &mut self,
-        version: u64,
-        policy: &Policy,
-        params: &[f32],
-        norm: &Normaliser,
+        w: Weights<'_>,
         shape: RolloutShape,
+        tracker: &EnvTracker,
         progress: &Progress,
     ) -> Result<Batch, Halt> {
+        let Weights {
+            version,
+            policy,
+            params,
+            norm,
+        } = w;
         match self {
             Collector::InProcess(groups) => Ok(Batch {
                 rollout: collect_all(groups, policy, params, norm, version, shape.n_steps),
                 restarted: Vec::new(),
             }),
-            Collector::Actors(p) => {
-                p.collect(version, params, norm, shape, &mut |l| progress.println(l))
-            }
+            Collector::Actors(p) => p.collect(version, params, norm, shape, tracker, &mut |l| {
+                progress.println(l)
+            }),
         }
     }
 
@@ -212,8 +226,13 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         };
         let norm = s.cfg.normaliser(&s.state.obs_stats);
         let t0 = Instant::now();
-        let batch = match collector.collect(it, &s.policy, &s.state.params, &norm, shape, &progress)
-        {
+        let w = Weights {
+            version: it,
+            policy: &s.policy,
+            params: &s.state.params,
+            norm: &norm,
+        };
+        let batch = match collector.collect(w, shape, &s.tracker, &progress) {
             Ok(b) => b,
             Err(Halt::Interrupted) => {
                 interrupted = true;

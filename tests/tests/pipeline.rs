@@ -147,7 +147,7 @@ fn rogue<T>(p: &IoxPrefix, dir: &Path, meanwhile: impl FnOnce() -> T) -> (usize,
         if nan {
             s.payload_mut()[17] = f32::NAN;
         }
-        *s.user_header_mut() = RolloutHeader::new(tag, 0, 0, version, 0, shape);
+        *s.user_header_mut() = RolloutHeader::new(tag, 0, (0, 0), version, 0, shape);
         s.send().expect("send");
         let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
     }
@@ -231,4 +231,50 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     let e = String::from_utf8_lossy(&refused.stderr);
     assert_eq!(refused.status.code(), Some(2), "{e}");
     assert!(e.contains("another learner"), "{e}");
+}
+
+/// Issue 12: an actor that dies right after sending leaves its rollout taken; its successor's
+/// first rollout of the same version must not leave the learner's cursors behind its envs, or a
+/// later `--resume` restores them from the wrong state (which the learner detects: a restored
+/// env's first observation must be the one its last rollout ended on).
+#[test]
+fn issue_12_an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
+    let p = IoxPrefix::new("after_send");
+    let dir = tmp("after_send");
+    std::fs::create_dir_all(&dir).expect("run folder parent");
+    let cfg = dir.with_extension("toml");
+    std::fs::write(&cfg, "checkpoint_every = 1\n").expect("config");
+    let mut first = p.learner();
+    first
+        .args([
+            "train", "--steps", "40960", "--actors", "2", "--record", "none",
+        ])
+        .args(["--seed", "5", "--config"])
+        .arg(&cfg)
+        .arg("--run-dir")
+        .arg(&dir)
+        // Actor 1 holds its third rollout back, so the learner still waits for version 3 when
+        // actor 0's successor starts and collects version 3 too.
+        .env("GANGLION_FAULT_ACTOR", "exit:0:3,delay:1:3:3000")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    std::fs::remove_dir_all(&dir).expect("fresh run folder");
+    let child = first.spawn().expect("learner starts");
+    // The fault fires at iteration 3; by iteration 8 the new actor's envs are in the cursors.
+    wait_iterations(&dir, 8);
+    signal(child.id(), libc::SIGKILL);
+    let out = child.wait_with_output().expect("learner exits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("respawned actor 0"), "no respawn: {err}");
+    assert!(
+        err.contains("replaces its predecessor's"),
+        "the successor's rollout of version 3 was not used: {err}"
+    );
+    let resumed = train(&p, &dir, &["--resume"]);
+    let resumed_err = String::from_utf8_lossy(&resumed.stderr);
+    assert_eq!(last_json(&resumed)["steps"], 40960, "{resumed_err}");
+    assert!(
+        !resumed_err.contains("does not continue") && !resumed_err.contains("dropped"),
+        "the resumed envs are not where the checkpoint's cursors say:\n{err}\n{resumed_err}"
+    );
 }

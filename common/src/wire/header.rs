@@ -40,6 +40,11 @@ pub struct RolloutHeader {
     pub n_steps: u32,
     pub obs_dim: u32,
     pub n_act: u32,
+    /// Rollouts this incarnation sent before this one (0 for its first). The learner follows
+    /// an actor's envs only through an unbroken run of them: a gap means the actor's envs are
+    /// ahead of the learner's cursors.
+    pub seq: u32,
+    pub reserved: u32,
     /// Floats in the payload.
     pub len: u64,
 }
@@ -72,6 +77,10 @@ pub enum Reject {
     NonFinite(usize),
     #[error("checksum mismatch")]
     Checksum,
+    #[error("rollout {got} of its incarnation, the learner has taken {expected} of them")]
+    Gap { got: u32, expected: u32 },
+    #[error("env {0} does not continue where its last rollout ended")]
+    Discontinuity(usize),
 }
 
 /// A fast hash of the f32 bit patterns of `parts`, one after another: 8 independent
@@ -195,7 +204,7 @@ impl RolloutHeader {
     pub fn new(
         run_tag: u64,
         actor: u32,
-        incarnation: u32,
+        (incarnation, seq): (u32, u32),
         version: u64,
         first_env: usize,
         shape: RolloutShape,
@@ -212,6 +221,8 @@ impl RolloutHeader {
             n_steps: shape.n_steps as u32,
             obs_dim: shape.obs_dim as u32,
             n_act: shape.n_act as u32,
+            seq,
+            reserved: 0,
             len: shape.len() as u64,
         }
     }

@@ -7,7 +7,7 @@
 //!   the normaliser's mean and inverse std. History 1, safe overflow on: the newest weights only.
 //! - `rollouts` (pub/sub `[f32]` + [`RolloutHeader`]): one publisher per actor, safe overflow
 //!   off, so no rollout is ever overwritten unread.
-//! - `to-actors` (event): [`EV_WEIGHTS`], [`EV_HEARTBEAT`], [`EV_STOP`].
+//! - `to-actors` (event): [`EV_WEIGHTS`], [`EV_HEARTBEAT`], [`EV_STOP`], [`ev_restart`].
 //! - `to-learner` (event): [`EV_ROLLOUT`]; a dead actor's notifier raises [`EV_ACTOR_DEAD`].
 
 mod header;
@@ -63,7 +63,7 @@ pub fn env_start(incarnation: u32, resumed: bool) -> EnvStart {
 }
 
 /// Bumped whenever a header or payload layout changes.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 pub const WEIGHTS_MAGIC: u64 = u64::from_le_bytes(*b"GNGLWGT1");
 pub const ROLLOUT_MAGIC: u64 = u64::from_le_bytes(*b"GNGLROL1");
 
@@ -72,7 +72,18 @@ pub const EV_HEARTBEAT: EventId = EventId::new(2);
 pub const EV_STOP: EventId = EventId::new(3);
 pub const EV_ROLLOUT: EventId = EventId::new(4);
 pub const EV_ACTOR_DEAD: EventId = EventId::new(5);
-const EVENT_ID_MAX: usize = 7;
+/// `EV_RESTART_BASE + slot` on `to-actors`: the learner refused a rollout of that slot's actor,
+/// whose envs are therefore ahead of the learner's cursors; the actor exits with
+/// [`RESTART_EXIT_CODE`] and a fresh one takes the slot.
+const EV_RESTART_BASE: usize = 8;
+
+/// The event that tells the actor of `slot` to restart.
+pub fn ev_restart(slot: usize) -> EventId {
+    EventId::new(EV_RESTART_BASE + slot)
+}
+
+/// Exit code of an actor that the learner told to restart; not counted as a crash.
+pub const RESTART_EXIT_CODE: u8 = 75;
 
 /// How often the learner beats and refreshes late subscribers.
 pub const TICK: Duration = Duration::from_millis(100);
@@ -193,7 +204,7 @@ fn events(
         .max_notifiers(ports(slots) + 1)
         .max_listeners(ports(slots) + 1)
         .max_nodes(ports(slots) + 3)
-        .event_id_max_value(EVENT_ID_MAX)
+        .event_id_max_value(EV_RESTART_BASE + slots)
         .notifier_dead_event(EV_ACTOR_DEAD)
         .open_or_create()
         .map_err(iox(what))
