@@ -2,6 +2,9 @@
 //!
 //! Statistics are f64 and folded in one fixed order, so they are the same for any actor split.
 
+/// Added to the variance before its square root, as in gym's `NormalizeObservation`.
+pub const VAR_EPS: f64 = 1e-8;
+
 /// Running statistics of a vector quantity.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunningStats {
@@ -92,14 +95,18 @@ impl RunningStats {
         self.count = tot;
     }
 
-    /// A frozen f32 normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`.
-    pub fn normaliser(&self, clip: f32) -> Normaliser {
+    /// A frozen f32 normaliser: `clip((x − mean) / max(√(var + VAR_EPS), std_floor), ±clip)`.
+    ///
+    /// The floor keeps a near-constant coordinate (a contact force that is almost always 0)
+    /// from being multiplied by thousands; NerveNet floors the variance at 1e-2, the same as a
+    /// `std_floor` of 0.1. A floor of 0 leaves only `VAR_EPS`.
+    pub fn normaliser(&self, clip: f32, std_floor: f64) -> Normaliser {
         Normaliser {
             mean: self.mean.iter().map(|m| *m as f32).collect(),
             inv_std: self
                 .var
                 .iter()
-                .map(|v| (1.0 / (v + 1e-8).sqrt()) as f32)
+                .map(|v| (1.0 / (v + VAR_EPS).sqrt().max(std_floor)) as f32)
                 .collect(),
             clip,
         }
@@ -138,6 +145,17 @@ impl Normaliser {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_std_floor_bounds_the_scale_of_a_near_constant_coordinate() {
+        let mut s = RunningStats::new(2);
+        s.var = vec![1e-8, 4.0];
+        let n = s.normaliser(10.0, 0.1);
+        assert_eq!(n.inv_std, vec![10.0, 0.5]);
+        // Without the floor the near-constant coordinate is scaled by 1 / √(2e-8) ≈ 7071.
+        let n = s.normaliser(10.0, 0.0);
+        assert!((n.inv_std[0] - 7071.07).abs() < 0.1, "{}", n.inv_std[0]);
+    }
 
     #[test]
     fn grouped_statistics_pool_their_members() {

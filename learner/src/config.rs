@@ -35,6 +35,9 @@ pub struct PpoConfig {
     pub norm_obs: bool,
     /// Clip normalised observations to ±this (default 10).
     pub obs_clip: f64,
+    /// Smallest standard deviation an observation coordinate is divided by (default 0.1,
+    /// NerveNet's variance floor of 1e-2); 0 divides by √(var + 1e-8) alone.
+    pub obs_std_floor: f64,
     /// Adam's ε (default 1e-5).
     pub adam_eps: f64,
     /// Scale rewards by the running std of the discounted return (default true).
@@ -66,6 +69,7 @@ impl Default for PpoConfig {
             norm_adv: true,
             norm_obs: true,
             obs_clip: 10.0,
+            obs_std_floor: 0.1,
             adam_eps: 1e-5,
             scale_rewards: true,
             checkpoint_every: 50,
@@ -142,6 +146,7 @@ impl PpoConfig {
         nonneg("ent_coef", self.ent_coef)?;
         pos("max_grad_norm", self.max_grad_norm)?;
         pos("obs_clip", self.obs_clip)?;
+        unit("obs_std_floor", self.obs_std_floor)?;
         pos("adam_eps", self.adam_eps)?;
         Ok(())
     }
@@ -152,7 +157,7 @@ impl PpoConfig {
         stats: &ganglion_common::norm::RunningStats,
     ) -> ganglion_common::norm::Normaliser {
         if self.norm_obs {
-            stats.normaliser(self.obs_clip as f32)
+            stats.normaliser(self.obs_clip as f32, self.obs_std_floor)
         } else {
             ganglion_common::norm::Normaliser {
                 mean: vec![0.0; stats.dim()],

@@ -22,8 +22,17 @@ impl RunFile {
     }
 
     pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
-        let f: RunFile =
+        let mut table: toml::Table =
             toml::from_str(text).map_err(|e| anyhow::anyhow!("{label}: {}", e.message()))?;
+        // A run's config.toml lists every PPO key. One without `obs_std_floor` was written
+        // before the floor existed, and trained (and must be evaluated) without one.
+        if let Some(toml::Value::Table(ppo)) = table.get_mut("ppo") {
+            ppo.entry("obs_std_floor")
+                .or_insert(toml::Value::Float(0.0));
+        }
+        let f: RunFile = table
+            .try_into()
+            .map_err(|e: toml::de::Error| anyhow::anyhow!("{label}: {}", e.message()))?;
         f.ppo
             .validate()
             .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
@@ -123,4 +132,53 @@ fn utc_stamp() -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section() -> RunSection {
+        RunSection {
+            env: "pr2".into(),
+            policy: "individual".into(),
+            feature_dim: 4,
+            head: "linear".into(),
+            steps: 2048,
+            seed: 1,
+            envs: 8,
+            actors: 0,
+            steps_per_env: 256,
+            record: "none".into(),
+            rotate_mib: 256,
+        }
+    }
+
+    #[test]
+    fn a_run_written_before_the_std_floor_keeps_none() {
+        let f = RunFile {
+            run: section(),
+            ppo: PpoConfig::default(),
+        };
+        let text = f.to_toml();
+        assert_eq!(
+            RunFile::from_toml(&text, "new")
+                .expect("new")
+                .ppo
+                .obs_std_floor,
+            0.1
+        );
+        let old: String = text
+            .lines()
+            .filter(|l| !l.starts_with("obs_std_floor"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(
+            RunFile::from_toml(&old, "old")
+                .expect("old")
+                .ppo
+                .obs_std_floor,
+            0.0
+        );
+    }
 }
