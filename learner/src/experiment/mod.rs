@@ -8,6 +8,9 @@
 
 pub mod plot;
 mod report;
+// The report uses it once the sweeps run several seeds (issue 14).
+#[allow(dead_code)]
+mod stats;
 
 pub use report::report;
 
