@@ -34,3 +34,5 @@ pub mod prelude {
 
 /// The ganglion version, recorded in run folders and files.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+/// The git revision this binary was built from (`<hash>`, `<hash>-dirty` or `unknown`).
+pub const REVISION: &str = env!("GANGLION_REVISION");
