@@ -5,6 +5,9 @@
 
 mod bench;
 mod config;
+// Sweeps record the machine's other load per run with it (issue 14).
+#[allow(dead_code)]
+mod cpu;
 mod describe;
 mod eval;
 mod experiment;
