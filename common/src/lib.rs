@@ -5,6 +5,8 @@
 //! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
 //! - [`episode`]: each env's place in its episode, for metrics and exact resume;
+//! - [`knob`]: the valid range of every numeric setting, and the error a bad value gives;
+//! - [`metrics`]: what `train` reports: `metrics.csv` rows and the `--json` summary;
 //! - [`record`]: MCAP recordings of every episode, and reading them back;
 //! - [`rollout`]: collection into flat rollout buffers;
 //! - [`run`]: the run folder's files every process of a run reads;
@@ -15,6 +17,8 @@
 pub mod checkpoint;
 pub mod env;
 pub mod episode;
+pub mod knob;
+pub mod metrics;
 pub mod nn;
 pub mod norm;
 pub mod policy;

@@ -2,11 +2,13 @@
 //! the `pipeline.toml` of the current learner start.
 
 use crate::env::EnvKind;
+use crate::knob::{self, KnobError};
 use crate::policy::{HeadKind, PolicyKind, PolicySpec};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// What a run was asked to do; written as the `[run]` table of `config.toml`.
+/// What a run was asked to do; written as the `[run]` table of `config.toml`. The ranges of the
+/// numeric keys are in `knob::run`; [`RunSection::validate`] checks them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSection {
@@ -14,20 +16,24 @@ pub struct RunSection {
     pub policy: String,
     pub feature_dim: usize,
     pub head: String,
+    /// Env steps to train for ([1, 10^12]).
     pub steps: u64,
+    /// Run seed (any u64).
     pub seed: u64,
-    /// Envs over all collectors.
+    /// Envs over all collectors ([1, 4096]; a multiple of `actors`).
     pub envs: usize,
-    /// Actor processes; 0 collects in the learner.
+    /// Actor processes; 0 collects in the learner ([0, 64]).
     #[serde(default)]
     pub actors: usize,
-    /// Steps each env takes per iteration.
+    /// Steps each env takes per iteration: derived, `ppo.steps_per_iter` over `envs` rounded
+    /// up. The learner always writes it (actors read it) and refuses a file whose value
+    /// disagrees; 0 or absent means "derive it".
     #[serde(default)]
     pub steps_per_env: usize,
     /// Which episodes are recorded to MCAP: `all`, `none` or `every=N`.
     #[serde(default = "default_record")]
     pub record: String,
-    /// Recording files rotate at this size, MiB.
+    /// Recording files rotate at this size, MiB ([1, 1048576]).
     #[serde(default = "default_rotate_mib")]
     pub rotate_mib: u64,
 }
@@ -44,9 +50,68 @@ fn default_rotate_mib() -> u64 {
 pub enum RunError {
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
+    /// A TOML syntax or type error, already one line naming the file (see [`toml_error`]).
+    #[error("{0}")]
+    Toml(String),
+}
+
+/// One line for a TOML error in `text` read from `label`: `label:LINE: message`, with the key
+/// named (`label:LINE: key: message`) when the error points at the value of a `key = value`
+/// line, since serde's type errors do not name it.
+pub fn toml_error(label: &str, text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().replace('\n', " ");
+    let Some(span) = e.span() else {
+        return format!("{label}: {message}");
+    };
+    let before = text.get(..span.start).unwrap_or(text);
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line_no = before.matches('\n').count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let key = line
+        .split_once('=')
+        .filter(|(k, _)| span.start > line_start + k.len())
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    match key {
+        Some(key) => format!("{label}:{line_no}: {key}: {message}"),
+        None => format!("{label}:{line_no}: {message}"),
+    }
 }
 
 impl RunSection {
+    /// Checks every key: names that parse, numbers in their ranges, and `envs` a multiple of
+    /// `actors`. `steps_per_env` depends on the PPO table and is checked by the learner.
+    pub fn validate(&self) -> Result<(), KnobError> {
+        let name = |key: &str, value: &str, parsed: Result<(), String>| {
+            parsed.map_err(|reason| KnobError::invalid(key, format!("{value:?}"), reason))
+        };
+        name("env", &self.env, self.env_kind().map(|_| ()))?;
+        name(
+            "policy",
+            &self.policy,
+            self.policy.parse::<PolicyKind>().map(|_| ()),
+        )?;
+        name(
+            "head",
+            &self.head,
+            self.head.parse::<HeadKind>().map(|_| ()),
+        )?;
+        name("record", &self.record, self.record_mode().map(|_| ()))?;
+        knob::run::STEPS.check("steps", self.steps)?;
+        knob::run::ENVS.check("envs", self.envs)?;
+        knob::run::ACTORS.check("actors", self.actors)?;
+        knob::run::FEATURE_DIM.check("feature_dim", self.feature_dim)?;
+        knob::run::ROTATE_MIB.check("rotate_mib", self.rotate_mib)?;
+        if self.actors > 0 && !self.envs.is_multiple_of(self.actors) {
+            return Err(KnobError::invalid(
+                "envs",
+                self.envs,
+                format!("not a multiple of actors = {}", self.actors),
+            ));
+        }
+        Ok(())
+    }
+
     pub fn env_kind(&self) -> Result<EnvKind, String> {
         self.env.parse()
     }
@@ -102,7 +167,7 @@ impl RunSection {
         self.envs / self.actors.max(1)
     }
 
-    /// Reads the `[run]` table of `dir/config.toml`, ignoring the rest.
+    /// Reads and validates the `[run]` table of `dir/config.toml`, ignoring the rest.
     pub fn read(dir: &Path) -> Result<Self, RunError> {
         #[derive(Deserialize)]
         struct Only {
@@ -110,9 +175,11 @@ impl RunSection {
         }
         let path = dir.join("config.toml");
         let text = read(&path)?;
-        let only: Only = toml::from_str(&text).map_err(|e| RunError::File {
-            path: path.clone(),
-            message: e.message().to_string(),
+        let only: Only = toml::from_str(&text)
+            .map_err(|e| RunError::Toml(toml_error(&path.display().to_string(), &text, &e)))?;
+        only.run.validate().map_err(|e| RunError::File {
+            path,
+            message: e.to_string(),
         })?;
         Ok(only.run)
     }
@@ -166,4 +233,56 @@ fn read(path: &Path) -> Result<String, RunError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RUN: &str = "[run]\nenv = \"pr2\"\npolicy = \"individual\"\nfeature_dim = 4\nhead = \"linear\"\nsteps = 4096\nseed = 1\nenvs = 8\nactors = 2\n";
+
+    fn check(text: &str, expected: Result<(), &str>) {
+        let dir = std::env::temp_dir().join(format!("ganglion-run-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("config.toml"), text).expect("write");
+        let got = RunSection::read(&dir).map(|_| ());
+        let _ = std::fs::remove_dir_all(&dir);
+        let label = dir.join("config.toml").display().to_string();
+        match (got, expected) {
+            (Ok(()), Ok(())) => {}
+            (Err(e), Err(want)) => assert_eq!(e.to_string(), format!("{label}{want}"), "{text}"),
+            (got, want) => panic!("{text}: got {got:?}, want {want:?}"),
+        }
+    }
+
+    #[test]
+    fn the_run_table_is_validated_where_actors_read_it() {
+        check(RUN, Ok(()));
+        check(
+            &RUN.replace("envs = 8", "envs = 0"),
+            Err(": envs = 0 is out of range [1, 4096]"),
+        );
+        check(
+            &RUN.replace("envs = 8", "envs = 7"),
+            Err(": envs = 7: not a multiple of actors = 2"),
+        );
+        check(
+            &RUN.replace("head = \"linear\"", "head = \"wide\""),
+            Err(": head = \"wide\": unknown head 'wide' (linear or mlp)"),
+        );
+        check(
+            &RUN.replace("feature_dim = 4", "feature_dim = 4096"),
+            Err(": feature_dim = 4096 is out of range [1, 1024]"),
+        );
+        check(
+            &RUN.replace("seed = 1", "seed = -1"),
+            Err(":7: seed: invalid value: integer `-1`, expected u64"),
+        );
+        check(
+            &format!("{RUN}colour = 3\n"),
+            Err(
+                ":10: unknown field `colour`, expected one of `env`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
+            ),
+        );
+    }
 }

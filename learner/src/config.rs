@@ -1,52 +1,80 @@
-//! PPO hyperparameters: every knob in one struct, with its default, overridable by a TOML file.
+//! PPO hyperparameters: every knob in one struct, with its default and its valid range,
+//! overridable by a TOML file.
 
+use ganglion_common::knob::{KnobError, Limit};
+use ganglion_common::run::toml_error;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
-/// PPO settings. Defaults follow NerveNet and CleanRL's continuous PPO (design.md).
+/// PPO settings. Defaults follow NerveNet and CleanRL's continuous PPO (design.md). Every knob
+/// has a valid range with a finite upper bound (in brackets below, also in `ranges`); a value
+/// outside it is refused by [`PpoConfig::validate`]. The two clipping bounds can be switched off
+/// with the string `"off"`, never with a huge number.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PpoConfig {
-    /// Env steps per iteration, summed over all envs (default 2048).
+    /// Env steps per iteration, summed over all envs (default 2048; [1, 1048576]).
     pub steps_per_iter: usize,
-    /// Passes over each batch (default 10).
+    /// Passes over each batch (default 10; [1, 1000]).
     pub epochs: usize,
-    /// Minibatches per epoch (default 32).
+    /// Minibatches per epoch (default 32; [1, 65536], at most `steps_per_iter`).
     pub minibatches: usize,
-    /// Adam learning rate at the start (default 3e-4).
+    /// Adam learning rate at the start (default 3e-4; (0, 1]).
     pub lr: f64,
     /// Decay the learning rate linearly to 0 over the run (default true).
     pub anneal_lr: bool,
-    /// Discount γ (default 0.99).
+    /// Discount γ (default 0.99; [0, 1]).
     pub gamma: f64,
-    /// GAE λ (default 0.95).
+    /// GAE λ (default 0.95; [0, 1]).
     pub gae_lambda: f64,
-    /// Ratio clip ε (default 0.2).
+    /// Ratio clip ε (default 0.2; (0, 1]).
     pub clip: f64,
-    /// Value loss coefficient (default 0.5).
+    /// Value loss coefficient (default 0.5; [0, 100]).
     pub vf_coef: f64,
-    /// Entropy bonus coefficient (default 0).
+    /// Entropy bonus coefficient (default 0; [0, 1]).
     pub ent_coef: f64,
-    /// Global gradient-norm clip (default 0.5).
-    pub max_grad_norm: f64,
+    /// Global gradient-norm clip (default 0.5; (0, 1000] or `"off"`).
+    pub max_grad_norm: Limit,
     /// Normalise advantages per minibatch (default true).
     pub norm_adv: bool,
     /// Normalise observations by their running statistics (default true).
     pub norm_obs: bool,
-    /// Clip normalised observations to ±this (default 10).
-    pub obs_clip: f64,
-    /// Adam's ε (default 1e-5).
+    /// Clip normalised observations to ±this (default 10; (0, 1000] or `"off"`).
+    pub obs_clip: Limit,
+    /// Adam's ε (default 1e-5; [1e-12, 0.01]: it is applied in f32, where a smaller value
+    /// rounds to 0 and a zero gradient would give 0/0).
     pub adam_eps: f64,
     /// Scale rewards by the running std of the discounted return (default true).
     pub scale_rewards: bool,
-    /// Write a checkpoint every this many iterations (default 50; the last is always written).
+    /// Write a checkpoint every this many iterations (default 50; [1, 1000000]; the last is
+    /// always written).
     pub checkpoint_every: usize,
-    /// Threads for each minibatch gradient (default 2). The same value gives the same bits;
-    /// another value changes the gradient's summation order.
+    /// Threads for each minibatch gradient (default 2; [1, 256]). The same value gives the
+    /// same bits; another value changes the gradient's summation order.
     pub threads: usize,
-    /// Collector threads of in-process collection, `--actors 0` (default 2). Any value gives
-    /// the same bits.
+    /// Collector threads of in-process collection, `--actors 0` (default 2; [1, 256]). Any
+    /// value gives the same bits.
     pub collect_threads: usize,
+}
+
+/// The valid range of each numeric knob of [`PpoConfig`].
+pub mod ranges {
+    use ganglion_common::knob::Range;
+
+    pub const STEPS_PER_ITER: Range<usize> = Range::closed(1, 1 << 20);
+    pub const EPOCHS: Range<usize> = Range::closed(1, 1000);
+    pub const MINIBATCHES: Range<usize> = Range::closed(1, 1 << 16);
+    pub const LR: Range<f64> = Range::open_closed(0.0, 1.0);
+    pub const GAMMA: Range<f64> = Range::closed(0.0, 1.0);
+    pub const GAE_LAMBDA: Range<f64> = Range::closed(0.0, 1.0);
+    pub const CLIP: Range<f64> = Range::open_closed(0.0, 1.0);
+    pub const VF_COEF: Range<f64> = Range::closed(0.0, 100.0);
+    pub const ENT_COEF: Range<f64> = Range::closed(0.0, 1.0);
+    pub const MAX_GRAD_NORM: Range<f64> = Range::open_closed(0.0, 1000.0);
+    pub const OBS_CLIP: Range<f64> = Range::open_closed(0.0, 1000.0);
+    pub const ADAM_EPS: Range<f64> = Range::closed(1e-12, 1e-2);
+    pub const CHECKPOINT_EVERY: Range<usize> = Range::closed(1, 1_000_000);
+    pub const THREADS: Range<usize> = Range::closed(1, 256);
+    pub const COLLECT_THREADS: Range<usize> = Range::closed(1, 256);
 }
 
 impl Default for PpoConfig {
@@ -62,10 +90,10 @@ impl Default for PpoConfig {
             clip: 0.2,
             vf_coef: 0.5,
             ent_coef: 0.0,
-            max_grad_norm: 0.5,
+            max_grad_norm: Limit::At(0.5),
             norm_adv: true,
             norm_obs: true,
-            obs_clip: 10.0,
+            obs_clip: Limit::At(10.0),
             adam_eps: 1e-5,
             scale_rewards: true,
             checkpoint_every: 50,
@@ -76,73 +104,41 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
-    /// Reads a TOML file of overrides; unknown keys and values out of range are errors that
-    /// name the file and the field.
-    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        Self::from_toml(&text, &path.display().to_string())
-    }
-
+    /// Reads a bare TOML table of overrides; unknown keys and values out of range are errors
+    /// that name the file and the key.
     pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
         let cfg: PpoConfig =
-            toml::from_str(text).map_err(|e| anyhow::anyhow!("{label}: {}", e.message()))?;
+            toml::from_str(text).map_err(|e| anyhow::anyhow!(toml_error(label, text, &e)))?;
         cfg.validate()
             .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
         Ok(cfg)
     }
 
-    /// Checks every field's range.
-    pub fn validate(&self) -> Result<(), String> {
-        let unit = |name: &str, v: f64| -> Result<(), String> {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("field '{name}' = {v} is out of range [0, 1]"))
-            }
-        };
-        let pos = |name: &str, v: f64| -> Result<(), String> {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("field '{name}' = {v} must be positive"))
-            }
-        };
-        let nonneg = |name: &str, v: f64| -> Result<(), String> {
-            if v >= 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("field '{name}' = {v} must not be negative"))
-            }
-        };
-        let count = |name: &str, v: usize| -> Result<(), String> {
-            if v >= 1 {
-                Ok(())
-            } else {
-                Err(format!("field '{name}' = {v} must be at least 1"))
-            }
-        };
-        count("steps_per_iter", self.steps_per_iter)?;
-        count("epochs", self.epochs)?;
-        count("minibatches", self.minibatches)?;
-        count("checkpoint_every", self.checkpoint_every)?;
-        count("threads", self.threads)?;
-        count("collect_threads", self.collect_threads)?;
+    /// Checks every knob against its range, and minibatches against steps_per_iter.
+    pub fn validate(&self) -> Result<(), KnobError> {
+        use ranges::*;
+        STEPS_PER_ITER.check("steps_per_iter", self.steps_per_iter)?;
+        EPOCHS.check("epochs", self.epochs)?;
+        MINIBATCHES.check("minibatches", self.minibatches)?;
         if self.minibatches > self.steps_per_iter {
-            return Err(format!(
-                "field 'minibatches' = {} exceeds steps_per_iter = {}",
-                self.minibatches, self.steps_per_iter
+            return Err(KnobError::invalid(
+                "minibatches",
+                self.minibatches,
+                format!("more than steps_per_iter = {}", self.steps_per_iter),
             ));
         }
-        pos("lr", self.lr)?;
-        unit("gamma", self.gamma)?;
-        unit("gae_lambda", self.gae_lambda)?;
-        pos("clip", self.clip)?;
-        nonneg("vf_coef", self.vf_coef)?;
-        nonneg("ent_coef", self.ent_coef)?;
-        pos("max_grad_norm", self.max_grad_norm)?;
-        pos("obs_clip", self.obs_clip)?;
-        pos("adam_eps", self.adam_eps)?;
+        LR.check("lr", self.lr)?;
+        GAMMA.check("gamma", self.gamma)?;
+        GAE_LAMBDA.check("gae_lambda", self.gae_lambda)?;
+        CLIP.check("clip", self.clip)?;
+        VF_COEF.check("vf_coef", self.vf_coef)?;
+        ENT_COEF.check("ent_coef", self.ent_coef)?;
+        self.max_grad_norm.check("max_grad_norm", &MAX_GRAD_NORM)?;
+        self.obs_clip.check("obs_clip", &OBS_CLIP)?;
+        ADAM_EPS.check("adam_eps", self.adam_eps)?;
+        CHECKPOINT_EVERY.check("checkpoint_every", self.checkpoint_every)?;
+        THREADS.check("threads", self.threads)?;
+        COLLECT_THREADS.check("collect_threads", self.collect_threads)?;
         Ok(())
     }
 
@@ -152,7 +148,7 @@ impl PpoConfig {
         stats: &ganglion_common::norm::RunningStats,
     ) -> ganglion_common::norm::Normaliser {
         if self.norm_obs {
-            stats.normaliser(self.obs_clip as f32)
+            stats.normaliser(self.obs_clip.bound() as f32)
         } else {
             ganglion_common::norm::Normaliser {
                 mean: vec![0.0; stats.dim()],
@@ -189,16 +185,149 @@ mod tests {
         );
     }
 
+    fn check(text: &str, expected: Result<(), &str>) {
+        let got = PpoConfig::from_toml(text, "c.toml").map(|_| ());
+        match (got, expected) {
+            (Ok(()), Ok(())) => {}
+            (Err(e), Err(want)) => assert_eq!(e.to_string(), want, "{text}"),
+            (got, want) => panic!("{text}: got {got:?}, want {want:?}"),
+        }
+    }
+
     #[test]
-    fn out_of_range_value_is_an_error_naming_the_field() {
-        let err = PpoConfig::from_toml("gamma = 1.5\n", "cfg.toml")
-            .expect_err("range")
-            .to_string();
-        assert_eq!(err, "cfg.toml: field 'gamma' = 1.5 is out of range [0, 1]");
-        let err = PpoConfig::from_toml("epochs = 0\n", "c.toml")
-            .expect_err("range")
-            .to_string();
-        assert!(err.contains("'epochs'"), "{err}");
+    fn absurd_values_are_refused_naming_key_value_and_range() {
+        check(
+            "lr = 1e300",
+            Err("c.toml: lr = 1e300 is out of range (0, 1]"),
+        );
+        check("lr = -1", Err("c.toml: lr = -1 is out of range (0, 1]"));
+        check("lr = nan", Err("c.toml: lr = NaN is out of range (0, 1]"));
+        check(
+            "clip = 1e300",
+            Err("c.toml: clip = 1e300 is out of range (0, 1]"),
+        );
+        check(
+            "gamma = 1.5",
+            Err("c.toml: gamma = 1.5 is out of range [0, 1]"),
+        );
+        check(
+            "gae_lambda = inf",
+            Err("c.toml: gae_lambda = inf is out of range [0, 1]"),
+        );
+        check(
+            "vf_coef = 1e300",
+            Err("c.toml: vf_coef = 1e300 is out of range [0, 100]"),
+        );
+        check(
+            "ent_coef = 1e300",
+            Err("c.toml: ent_coef = 1e300 is out of range [0, 1]"),
+        );
+        check(
+            "adam_eps = 1e300",
+            Err("c.toml: adam_eps = 1e300 is out of range [1e-12, 0.01]"),
+        );
+        check(
+            "adam_eps = 1e-300",
+            Err("c.toml: adam_eps = 1e-300 is out of range [1e-12, 0.01]"),
+        );
+        check(
+            "max_grad_norm = 1e300",
+            Err("c.toml: max_grad_norm = 1e300 is out of range (0, 1000] or \"off\""),
+        );
+        check(
+            "obs_clip = 1e300",
+            Err("c.toml: obs_clip = 1e300 is out of range (0, 1000] or \"off\""),
+        );
+        check(
+            "epochs = 0",
+            Err("c.toml: epochs = 0 is out of range [1, 1000]"),
+        );
+        check(
+            "steps_per_iter = 100000000",
+            Err("c.toml: steps_per_iter = 100000000 is out of range [1, 1048576]"),
+        );
+        check(
+            "threads = 100000",
+            Err("c.toml: threads = 100000 is out of range [1, 256]"),
+        );
+        check(
+            "steps_per_iter = 16\nminibatches = 32",
+            Err("c.toml: minibatches = 32: more than steps_per_iter = 16"),
+        );
+    }
+
+    #[test]
+    fn extreme_but_legal_values_are_accepted() {
+        for text in [
+            "gamma = 0.0",
+            "gae_lambda = 0.0",
+            "ent_coef = 0.0",
+            "vf_coef = 0.0",
+            "gamma = 1\ngae_lambda = 1\nlr = 1\nclip = 1\nent_coef = 1\nvf_coef = 100",
+            "max_grad_norm = \"off\"\nobs_clip = \"off\"",
+            "max_grad_norm = 1000\nobs_clip = 1000\nadam_eps = 0.01",
+        ] {
+            check(text, Ok(()));
+        }
+    }
+
+    #[test]
+    fn a_huge_number_is_not_off_but_off_is() {
+        check(
+            "max_grad_norm = \"none\"",
+            Err(
+                "c.toml:1: max_grad_norm: invalid value: string \"none\", expected a number or \"off\"",
+            ),
+        );
+        let cfg = PpoConfig::from_toml("obs_clip = \"off\"\n", "c.toml").expect("off");
+        assert_eq!(cfg.obs_clip, Limit::Off);
+        let stats = ganglion_common::norm::RunningStats::new(3);
+        assert_eq!(cfg.normaliser(&stats).clip, f32::INFINITY);
+    }
+
+    #[test]
+    fn max_grad_norm_off_leaves_the_gradient_as_it_is() {
+        use ganglion_common::nn::clip_grad_norm;
+        let mut g = vec![3.0f32, 4.0];
+        assert_eq!(clip_grad_norm(&mut g, Limit::Off.bound()), 5.0);
+        assert_eq!(g, [3.0, 4.0]);
+        clip_grad_norm(&mut g, Limit::At(1.0).bound());
+        assert!(
+            (g[0] - 0.6).abs() < 1e-6 && (g[1] - 0.8).abs() < 1e-6,
+            "{g:?}"
+        );
+    }
+
+    #[test]
+    fn a_wrong_type_names_the_line_and_key() {
+        check(
+            "gamma = 0.9\nlr = \"fast\"\n",
+            Err("c.toml:2: lr: invalid type: string \"fast\", expected f64"),
+        );
+        check(
+            "epochs = -3\n",
+            Err("c.toml:1: epochs: invalid value: integer `-3`, expected usize"),
+        );
+    }
+
+    #[test]
+    fn off_round_trips_through_toml() {
+        let cfg = PpoConfig {
+            max_grad_norm: Limit::Off,
+            obs_clip: Limit::At(5.0),
+            ..PpoConfig::default()
+        };
+        let text = toml::to_string(&cfg).expect("serialises");
+        assert!(text.contains("max_grad_norm = \"off\"\n"), "{text}");
+        assert_eq!(
+            PpoConfig::from_toml(&text, "c.toml").expect("reads back"),
+            cfg
+        );
+        let default = toml::to_string(&PpoConfig::default()).expect("serialises");
+        assert_eq!(
+            PpoConfig::from_toml(&default, "c.toml").expect("reads back"),
+            PpoConfig::default()
+        );
     }
 
     #[test]

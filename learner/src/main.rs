@@ -16,12 +16,15 @@ mod rollout;
 mod run;
 mod supervisor;
 mod train;
+mod train_args;
 
-use clap::{Parser, Subcommand};
+use clap::parser::ValueSource;
+use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 use ganglion_common::env::EnvKind;
 use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use train_args::{Flag, TrainArgs};
 
 #[derive(Parser)]
 #[command(
@@ -71,7 +74,8 @@ enum Command {
         #[arg(long, default_value = "auto", value_parser = ["auto", "none"])]
         spawn: String,
         /// Continue the run in --run-dir from its newest checkpoint, with its config.toml
-        /// (the command line's env, policy, seed, actor and record options are not used).
+        /// (the command line's env, policy, seed, actor and record options are not used;
+        /// --steps sets a new total).
         #[arg(long)]
         resume: bool,
         /// Which episodes every collector records to MCAP in <run>/episodes/: all, none or
@@ -81,7 +85,8 @@ enum Command {
         /// Recording files rotate at this size, MiB.
         #[arg(long, default_value_t = 256)]
         rotate_mib: u64,
-        /// TOML file overriding PPO settings (keys as in the run's config.toml [ppo] table).
+        /// A run's config.toml to repeat ([run] and [ppo] tables; flags given here override
+        /// it), or a TOML file of PPO settings alone (keys as in its [ppo] table).
         #[arg(long)]
         config: Option<PathBuf>,
         /// End with one JSON summary line on stdout.
@@ -233,43 +238,63 @@ fn parse_head(s: &str) -> Result<HeadKind, String> {
     s.parse()
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// `train`'s options, each marked with whether it was typed on the command line, so that
+/// only those override a `--config` file.
+fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
+    let m = matches
+        .subcommand_matches("train")
+        .ok_or_else(|| anyhow::anyhow!("train: no parsed arguments"))?;
+    let Command::Train {
+        env,
+        policy,
+        steps,
+        seed,
+        run_dir,
+        actors,
+        envs_per_actor,
+        envs,
+        spawn,
+        resume,
+        record,
+        rotate_mib,
+        config,
+        json,
+    } = c
+    else {
+        anyhow::bail!("not the train command");
+    };
+    Ok(TrainArgs {
+        env: flag(m, "env", env),
+        policy: flag(m, "policy", policy.policy),
+        feature_dim: flag(m, "feature_dim", policy.feature_dim),
+        head: flag(m, "head", policy.head),
+        steps,
+        seed: flag(m, "seed", seed),
+        run_dir,
+        actors: flag(m, "actors", actors),
+        envs,
+        envs_per_actor: flag(m, "envs_per_actor", envs_per_actor),
+        spawn: spawn == "auto",
+        resume,
+        record: flag(m, "record", record),
+        rotate_mib: flag(m, "rotate_mib", rotate_mib),
+        config,
+        json,
+    })
+}
+
+/// The value of the flag `id` of `m` and whether it was given on the command line (clap's
+/// default does not count).
+fn flag<T>(m: &ArgMatches, id: &str, value: T) -> Flag<T> {
+    Flag {
+        value,
+        given: m.value_source(id) == Some(ValueSource::CommandLine),
+    }
+}
+
+fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
     match cli.command {
-        Command::Train {
-            env,
-            policy,
-            steps,
-            seed,
-            run_dir,
-            actors,
-            envs_per_actor,
-            envs,
-            spawn,
-            resume,
-            record,
-            rotate_mib,
-            config,
-            json,
-        } => train::run(train::TrainArgs {
-            env,
-            spec: PolicySpec {
-                kind: policy.policy,
-                k: policy.feature_dim,
-                head: policy.head,
-            },
-            steps,
-            seed,
-            run_dir,
-            actors,
-            envs,
-            envs_per_actor,
-            spawn: spawn == "auto",
-            resume,
-            record,
-            rotate_mib,
-            config,
-            json,
-        }),
+        c @ Command::Train { .. } => train::run(train_args(c, matches)?),
         Command::Eval {
             checkpoint,
             episodes,
@@ -332,11 +357,69 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    match run(Cli::parse()) {
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    match run(cli, &matches) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(argv: &[&str]) -> TrainArgs {
+        let m = Cli::command()
+            .try_get_matches_from([&["ganglion-learner", "train"], argv].concat())
+            .expect("parses");
+        let cli = Cli::from_arg_matches(&m).expect("a train command line");
+        train_args(cli.command, &m).expect("train")
+    }
+
+    #[test]
+    fn only_flags_typed_on_the_command_line_are_given() {
+        let none = parse(&[]);
+        let given = |a: &TrainArgs| {
+            [
+                a.env.given,
+                a.policy.given,
+                a.feature_dim.given,
+                a.head.given,
+                a.seed.given,
+                a.actors.given,
+                a.envs_per_actor.given,
+                a.record.given,
+                a.rotate_mib.given,
+            ]
+        };
+        assert_eq!(given(&none), [false; 9]);
+        assert_eq!((none.seed.value, none.actors.value), (1, 2));
+        // Typing a default value still counts as given: it overrides the file.
+        let all = parse(&[
+            "--env",
+            "pr2",
+            "--policy",
+            "mlp",
+            "--feature-dim",
+            "8",
+            "--head",
+            "mlp",
+            "--seed",
+            "1",
+            "--actors",
+            "2",
+            "--envs-per-actor",
+            "3",
+            "--record",
+            "none",
+            "--rotate-mib",
+            "9",
+        ]);
+        assert_eq!(given(&all), [true; 9]);
+        assert_eq!((all.feature_dim.value, all.envs_per_actor.value), (8, 3));
     }
 }

@@ -361,7 +361,7 @@ pub fn update(
                 stats.skipped += 1;
                 continue;
             }
-            stats.grad_norm += clip_grad_norm(&mut grad, cfg.max_grad_norm);
+            stats.grad_norm += clip_grad_norm(&mut grad, cfg.max_grad_norm.bound());
             state.adam.step(&mut state.params, &grad, lr as f32);
             stats.policy_loss += losses.pg_loss;
             stats.value_loss += losses.v_loss;

@@ -1,18 +1,24 @@
-//! The run folder: its `config.toml`, default name, and the exclusive files inside.
+//! The run folder: its `config.toml` (and what `--config` reads), default name, and the
+//! exclusive files inside.
 
 use crate::config::PpoConfig;
 use anyhow::Context;
 use ganglion_common::env::EnvKind;
+use ganglion_common::knob::KnobError;
 use ganglion_common::policy::PolicySpec;
 pub use ganglion_common::run::RunSection;
+use ganglion_common::run::toml_error;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// The whole `config.toml` of a run.
+/// The whole `config.toml` of a run: what `--resume` and the actors read, and what
+/// `train --config` accepts to repeat a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunFile {
     pub run: RunSection,
+    /// PPO settings; an absent table means the defaults.
+    #[serde(default)]
     pub ppo: PpoConfig,
 }
 
@@ -21,13 +27,35 @@ impl RunFile {
         toml::to_string(self).expect("a run config serialises")
     }
 
+    /// Reads and validates a whole `config.toml`: both tables' keys, and the derived
+    /// `steps_per_env` against `ppo.steps_per_iter` and `envs` (filled in when absent).
     pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
-        let f: RunFile =
-            toml::from_str(text).map_err(|e| anyhow::anyhow!("{label}: {}", e.message()))?;
-        f.ppo
-            .validate()
+        let mut f: RunFile =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!(toml_error(label, text, &e)))?;
+        f.check_derived()
             .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
         Ok(f)
+    }
+
+    fn check_derived(&mut self) -> Result<(), KnobError> {
+        self.ppo.validate()?;
+        self.run.validate()?;
+        let derived = self.ppo.steps_per_env(self.run.envs);
+        match self.run.steps_per_env {
+            0 => self.run.steps_per_env = derived,
+            n if n == derived => {}
+            n => {
+                return Err(KnobError::invalid(
+                    "steps_per_env",
+                    n,
+                    format!(
+                        "disagrees with ppo.steps_per_iter = {} over envs = {}, which give {derived}; leave it out to derive it",
+                        self.ppo.steps_per_iter, self.run.envs
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     pub fn env_kind(&self) -> anyhow::Result<EnvKind> {
@@ -36,6 +64,43 @@ impl RunFile {
 
     pub fn spec(&self) -> anyhow::Result<PolicySpec> {
         self.run.spec().map_err(anyhow::Error::msg)
+    }
+}
+
+/// What `train --config` reads: a run's whole `config.toml` (a `[run]` table, and `[ppo]`),
+/// or PPO settings alone, as a bare table or as a `[ppo]` table.
+#[derive(Debug)]
+pub enum ConfigFile {
+    Run(RunFile),
+    Ppo(PpoConfig),
+}
+
+impl ConfigFile {
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
+        let toml_err = |e: toml::de::Error| anyhow::anyhow!(toml_error(label, text, &e));
+        let table: toml::Table = toml::from_str(text).map_err(toml_err)?;
+        if table.contains_key("run") {
+            return RunFile::from_toml(text, label).map(ConfigFile::Run);
+        }
+        if table.contains_key("ppo") {
+            #[derive(Deserialize)]
+            #[serde(deny_unknown_fields)]
+            struct PpoOnly {
+                ppo: PpoConfig,
+            }
+            let only: PpoOnly = toml::from_str(text).map_err(toml_err)?;
+            only.ppo
+                .validate()
+                .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
+            return Ok(ConfigFile::Ppo(only.ppo));
+        }
+        PpoConfig::from_toml(text, label).map(ConfigFile::Ppo)
     }
 }
 

@@ -3,44 +3,23 @@
 
 use crate::config::PpoConfig;
 use crate::pipeline::{Batch, Halt, Pipeline, PipelineArgs};
-use crate::ppo::{self, LearnerState, UpdateStats};
+use crate::ppo::{self, LearnerState};
 use crate::progress::Progress;
-use crate::run::{self, RunFile, RunSection};
+use crate::run::{self, RunFile};
+use crate::train_args::TrainArgs;
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Checkpoint, Meta};
 use ganglion_common::env::EnvKind;
 use ganglion_common::episode::EnvTracker;
+use ganglion_common::metrics::{MetricsRow, MetricsWriter, TrainSummary};
 use ganglion_common::norm::Normaliser;
-use ganglion_common::policy::{Policy, PolicySpec};
+use ganglion_common::policy::Policy;
 use ganglion_common::rollout::{EnvGroup, RolloutShape, collect_all};
 use ganglion_common::run::PipelineFile;
 use ganglion_common::{rng::Rng, signals, wire};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
-
-pub struct TrainArgs {
-    pub env: EnvKind,
-    pub spec: PolicySpec,
-    pub steps: Option<u64>,
-    pub seed: u64,
-    pub run_dir: Option<PathBuf>,
-    pub actors: usize,
-    pub envs: Option<usize>,
-    pub envs_per_actor: usize,
-    pub spawn: bool,
-    pub resume: bool,
-    pub record: String,
-    pub rotate_mib: u64,
-    pub config: Option<PathBuf>,
-    pub json: bool,
-}
-
-pub const DEFAULT_STEPS: u64 = 1_000_000;
-pub const DEFAULT_ENVS: usize = 8;
-
-const METRICS_HEADER: &str = "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s";
 
 /// A resolved run: its folder, files, policy and learner state.
 struct Setup {
@@ -182,16 +161,7 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         obs_dim: env.layout().dim,
         n_act: env.action_dim(),
     };
-    let metrics_path = s.dir.join("metrics.csv");
-    let fresh_metrics = !metrics_path.exists();
-    let mut metrics = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&metrics_path)
-        .with_context(|| format!("cannot write {}", metrics_path.display()))?;
-    if fresh_metrics {
-        writeln!(metrics, "{METRICS_HEADER}")?;
-    }
+    let mut metrics = MetricsWriter::open(&s.dir.join("metrics.csv"))?;
     let progress = Progress::new(iterations, s.state.iteration);
     let start = Instant::now();
     let step0 = s.state.step;
@@ -241,9 +211,28 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
             last_return = mean_ret;
         }
         let wall = start.elapsed().as_secs_f64();
-        let sps = (s.state.step - step0) as f64 / wall;
-        let row = [wall, sps, episodes.len() as f64, mean_ret, mean_len, lr];
-        write_metrics(&mut metrics, &s.state, row, &stats, times)?;
+        let sps = steps_per_s(s.state.step - step0, wall);
+        let row = MetricsRow {
+            step: s.state.step,
+            iteration: s.state.iteration,
+            wall_s: round_to(wall, 1e3),
+            steps_per_s: round_to(sps, 10.0),
+            episodes: episodes.len(),
+            mean_return: mean_ret,
+            mean_length: mean_len,
+            policy_loss: stats.policy_loss,
+            value_loss: stats.value_loss,
+            entropy: stats.entropy,
+            approx_kl: stats.approx_kl,
+            clip_frac: stats.clip_frac,
+            explained_var: stats.explained_var,
+            grad_norm: stats.grad_norm,
+            skipped_updates: stats.skipped,
+            lr,
+            collect_s: round_to(times[0], 1e4),
+            update_s: round_to(times[1], 1e4),
+        };
+        metrics.write(&row)?;
         if it.is_multiple_of(s.cfg.checkpoint_every as u64) || it == iterations {
             last_ckpt = save(s)?;
         }
@@ -266,27 +255,27 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         );
     }
     let wall = start.elapsed().as_secs_f64();
-    let sps = (s.state.step - step0) as f64 / wall;
+    let sps = steps_per_s(s.state.step - step0, wall);
     let (dropped, respawns) = match collector {
         Collector::InProcess(_) => (0, 0),
         Collector::Actors(p) => (p.dropped(), p.respawns()),
     };
-    let summary = serde_json::json!({
-        "steps": s.state.step,
-        "iterations": s.state.iteration,
-        "wall_s": wall,
-        "steps_per_s": sps,
-        "mean_return": if last_return.is_finite() { serde_json::json!(last_return) } else { serde_json::Value::Null },
-        "skipped_updates": skipped,
-        "actors": r.actors,
-        "respawns": respawns,
-        "dropped_samples": dropped,
-        "interrupted": interrupted,
-        "run_dir": s.dir.display().to_string(),
-        "checkpoint": last_ckpt.display().to_string(),
-    });
+    let summary = TrainSummary {
+        steps: s.state.step,
+        iterations: s.state.iteration,
+        wall_s: wall,
+        steps_per_s: sps,
+        mean_return: last_return.is_finite().then_some(last_return),
+        skipped_updates: skipped,
+        actors: r.actors,
+        respawns,
+        dropped_samples: dropped,
+        interrupted,
+        run_dir: s.dir.clone(),
+        checkpoint: last_ckpt.clone(),
+    };
     if json {
-        println!("{summary}");
+        println!("{}", serde_json::to_string(&summary)?);
     } else {
         println!(
             "trained {} steps in {wall:.1} s ({sps:.0} steps/s); last mean return {last_return:.3}\ncheckpoint: {}",
@@ -307,37 +296,19 @@ fn mean_episode(episodes: &[(f64, usize)]) -> (f64, f64) {
     (r, l)
 }
 
-/// A new run folder from the command line.
+/// A new run folder from the command line (over a `--config` file). Everything is checked
+/// before the folder is made, so a refused run leaves nothing behind.
 fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
-    let cfg = match &args.config {
-        Some(p) => PpoConfig::from_file(p)?,
-        None => PpoConfig::default(),
-    };
-    let envs = if args.actors == 0 {
-        args.envs.unwrap_or(DEFAULT_ENVS)
-    } else {
-        let total = args.actors * args.envs_per_actor;
-        if let Some(n) = args.envs {
-            anyhow::ensure!(
-                n == total,
-                "--envs {n} disagrees with --actors {} × --envs-per-actor {}; with actors, leave --envs out",
-                args.actors,
-                args.envs_per_actor
-            );
-        }
-        total
-    };
-    anyhow::ensure!(envs >= 1, "--envs and --envs-per-actor must be at least 1");
-    let steps = args.steps.unwrap_or(DEFAULT_STEPS);
-    anyhow::ensure!(steps >= 1, "--steps must be at least 1");
-    args.record
-        .parse::<ganglion_common::record::RecordMode>()
-        .map_err(|e| anyhow::anyhow!("--record {e}"))?;
-    anyhow::ensure!(args.rotate_mib >= 1, "--rotate-mib must be at least 1");
+    let run_file = args.fresh_run_file()?;
+    let r = &run_file.run;
+    let (kind, spec) = (run_file.env_kind()?, run_file.spec()?);
+    let env = kind.make();
+    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
+        .map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
     let dir = args
         .run_dir
         .clone()
-        .unwrap_or_else(|| run::default_dir(args.env, &args.spec));
+        .unwrap_or_else(|| run::default_dir(kind, &spec));
     if dir.join("config.toml").exists() {
         anyhow::bail!(
             "{} already holds a run; continue it with --resume, or pick another --run-dir",
@@ -346,32 +317,13 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     }
     run::create(&dir)?;
     let lock = run::lock(&dir)?;
-    let run_file = RunFile {
-        run: RunSection {
-            env: args.env.name().into(),
-            policy: args.spec.kind.name().into(),
-            feature_dim: args.spec.k,
-            head: args.spec.head.name().into(),
-            steps,
-            seed: args.seed,
-            envs,
-            actors: args.actors,
-            steps_per_env: cfg.steps_per_env(envs),
-            record: args.record.clone(),
-            rotate_mib: args.rotate_mib,
-        },
-        ppo: cfg,
-    };
-    let env = args.env.make();
-    let policy = Policy::new(args.spec, env.graph(), env.layout(), env.action_dim())
-        .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
-    let state = LearnerState::new(&policy, env.layout(), &run_file.ppo, envs, args.seed);
-    let tracker = EnvTracker::new(envs, env.action_dim());
+    let state = LearnerState::new(&policy, env.layout(), &run_file.ppo, r.envs, r.seed);
+    let tracker = EnvTracker::new(r.envs, env.action_dim());
     finish_setup(
         dir,
         lock,
         run_file,
-        args.env,
+        kind,
         policy,
         (state, tracker),
         (0, None),
@@ -384,6 +336,13 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         .run_dir
         .clone()
         .context("--resume needs --run-dir: the run folder to continue")?;
+    if let Some(c) = &args.config {
+        anyhow::bail!(
+            "--config {}: a resumed run keeps its own config.toml; leave --config out, or start a new run from it without --resume",
+            c.display()
+        );
+    }
+    args.check_flags()?;
     let cfg_path = dir.join("config.toml");
     let text = std::fs::read_to_string(&cfg_path)
         .with_context(|| format!("cannot read {}", cfg_path.display()))?;
@@ -469,31 +428,18 @@ fn finish_setup(
     })
 }
 
-fn write_metrics(
-    f: &mut std::fs::File,
-    s: &LearnerState,
-    [wall, sps, n_ep, ret, len, lr]: [f64; 6],
-    u: &UpdateStats,
-    times: [f64; 2],
-) -> anyhow::Result<()> {
-    writeln!(
-        f,
-        "{},{},{wall:.3},{sps:.1},{n_ep},{ret},{len},{},{},{},{},{},{},{},{},{lr},{:.4},{:.4}",
-        s.step,
-        s.iteration,
-        u.policy_loss,
-        u.value_loss,
-        u.entropy,
-        u.approx_kl,
-        u.clip_frac,
-        u.explained_var,
-        u.grad_norm,
-        u.skipped,
-        times[0],
-        times[1]
-    )?;
-    f.flush()?;
-    Ok(())
+/// Steps per second, 0 before any time has passed (the summary's JSON has no NaN).
+fn steps_per_s(steps: u64, wall_s: f64) -> f64 {
+    if wall_s > 0.0 {
+        steps as f64 / wall_s
+    } else {
+        0.0
+    }
+}
+
+/// `x` rounded to a multiple of `1 / per_unit`, to keep metrics.csv readable.
+fn round_to(x: f64, per_unit: f64) -> f64 {
+    (x * per_unit).round() / per_unit
 }
 
 fn ckpt_name(iteration: u64) -> String {

@@ -3,6 +3,7 @@
 //! `cargo test --workspace` builds the `ganglion-learner` and `ganglion-actor` binaries next to
 //! this crate's test executables, in the same target profile folder; [`bin`] finds them there.
 
+use ganglion_common::metrics::{self, MetricsRow, TrainSummary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -38,6 +39,18 @@ pub fn last_json(out: &Output) -> serde_json::Value {
     let line = stdout.lines().last().unwrap_or_default();
     serde_json::from_str(line)
         .unwrap_or_else(|e| panic!("last stdout line is not JSON ({e}): {line}"))
+}
+
+/// The summary a `train --json` output ends with.
+#[track_caller]
+pub fn summary(out: &Output) -> TrainSummary {
+    TrainSummary::from_stdout(&String::from_utf8_lossy(&out.stdout))
+        .unwrap_or_else(|e| panic!("{e}; stderr: {}", String::from_utf8_lossy(&out.stderr)))
+}
+
+/// The rows of a run's `metrics.csv`, read by column name.
+pub fn metrics(dir: &Path) -> Vec<MetricsRow> {
+    metrics::read(&dir.join("metrics.csv")).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A fresh temporary folder path (removed if it exists) unique to this test process.
@@ -192,7 +205,7 @@ fn train_command(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Command {
 
 /// The final checkpoint named by a `train --json` output.
 pub fn checkpoint(out: &Output) -> PathBuf {
-    PathBuf::from(last_json(out)["checkpoint"].as_str().expect("checkpoint"))
+    summary(out).checkpoint
 }
 
 /// Waits until `pid` has `n` live children and returns them.

@@ -5,17 +5,16 @@
 use ganglion_common::rollout::RolloutShape;
 use ganglion_common::wire::{self, RolloutHeader};
 use ganglion_tests::{
-    IoxPrefix, alive, assert_ok, checkpoint, last_json, same_tensors, signal, spawn_train, tmp,
-    train, wait_children, wait_iterations,
+    IoxPrefix, alive, assert_ok, checkpoint, metrics, same_tensors, signal, spawn_train, summary,
+    tmp, train, wait_children, wait_iterations,
 };
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 fn mean_returns(dir: &Path) -> Vec<f64> {
-    let m = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics");
-    m.lines()
-        .skip(1)
-        .filter_map(|l| l.split(',').nth(5)?.parse::<f64>().ok())
+    metrics(dir)
+        .into_iter()
+        .map(|m| m.mean_return)
         .filter(|x| x.is_finite())
         .collect()
 }
@@ -65,9 +64,9 @@ fn a_killed_actor_is_respawned_and_the_run_completes() {
     let out = child.wait_with_output().expect("learner exits");
     assert_ok(&out, "train with a killed actor");
     let err = String::from_utf8_lossy(&out.stderr);
-    let j = last_json(&out);
-    assert_eq!(j["steps"], 40960);
-    assert!(j["respawns"].as_u64().is_some_and(|n| n >= 1), "{j}");
+    let j = summary(&out);
+    assert_eq!(j.steps, 40960);
+    assert!(j.respawns >= 1, "{j:?}");
     assert!(
         err.contains("respawned actor"),
         "no respawn in the log: {err}"
@@ -163,13 +162,8 @@ fn rogue_samples_are_dropped_and_training_is_unaffected() {
     let (sent, out) = rogue(&p, &d2, || child.wait_with_output().expect("learner exits"));
     assert_ok(&out, "train beside a rogue publisher");
     let err = String::from_utf8_lossy(&out.stderr);
-    let j = last_json(&out);
-    assert!(
-        j["dropped_samples"]
-            .as_u64()
-            .is_some_and(|n| n >= sent as u64),
-        "{j}\n{err}"
-    );
+    let j = summary(&out);
+    assert!(j.dropped_samples >= sent as u64, "{j:?}\n{err}");
     for why in ["shape (", "version 999, expected", "non-finite value"] {
         assert!(err.contains(why), "no `{why}` rejection logged: {err}");
     }
@@ -194,20 +188,23 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     signal(child.id(), libc::SIGINT);
     let out = child.wait_with_output().expect("learner exits");
     assert_ok(&out, "train stopped by Ctrl-C (it must exit 0)");
-    let j = last_json(&out);
-    assert_eq!(j["interrupted"], true, "{j}");
+    let j = summary(&out);
+    assert!(j.interrupted, "{j:?}");
     assert!(
         actors.iter().all(|a| !alive(*a)),
         "actors outlived the learner"
     );
-    let stopped_at = j["iterations"].as_u64().expect("iterations");
-    assert!(stopped_at < 20, "the run ended before Ctrl-C arrived: {j}");
+    let stopped_at = j.iterations;
+    assert!(
+        stopped_at < 20,
+        "the run ended before Ctrl-C arrived: {j:?}"
+    );
     assert!(checkpoint(&out).ends_with(format!("ckpt-{stopped_at:06}.safetensors")));
 
     // Resume continues to the run's own total, with the checkpointed weights, Adam state,
     // statistics, streams and every env's place in its episode.
     let resumed = train(&p, &dir, &["--resume"]);
-    assert_eq!(last_json(&resumed)["steps"], 40960);
+    assert_eq!(summary(&resumed).steps, 40960);
     let uninterrupted = train(
         &p,
         &whole,

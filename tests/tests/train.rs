@@ -1,7 +1,9 @@
 //! Training and evaluation through the real binary: a short run, its files, and its errors.
 
-use ganglion_tests::{assert_ok, last_json, learner, split_safetensors, tmp};
-use std::path::PathBuf;
+use ganglion_tests::{
+    assert_ok, last_json, learner, metrics, same_tensors, split_safetensors, summary, tmp,
+};
+use std::path::{Path, PathBuf};
 
 #[test]
 fn short_train_then_eval() {
@@ -28,25 +30,22 @@ fn short_train_then_eval() {
         "--json",
     ]);
     assert_ok(&out, "train");
-    let j = last_json(&out);
+    let j = summary(&out);
     // 3000 steps round up to two whole iterations of 2048.
-    assert_eq!(j["steps"], 4096);
-    assert!(j["steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
-    let ck = j["checkpoint"]
-        .as_str()
-        .expect("checkpoint path")
-        .to_string();
+    assert_eq!(j.steps, 4096);
+    assert!(j.steps_per_s > 0.0);
+    let ck = j.checkpoint.display().to_string();
     assert!(PathBuf::from(&ck).exists());
     assert!(dir.join("config.toml").exists());
-    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics.csv");
+    let rows = metrics(&dir);
     assert_eq!(
-        metrics.lines().count(),
-        3,
-        "header + one line per iteration"
+        rows.iter()
+            .map(|r| (r.step, r.iteration))
+            .collect::<Vec<_>>(),
+        [(2048, 1), (4096, 2)],
+        "one row per iteration"
     );
-    assert!(metrics.starts_with(
-        "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value"
-    ));
+    assert!(rows.iter().all(|r| r.lr > 0.0 && r.policy_loss.is_finite()));
 
     let out = learner(&[
         "eval",
@@ -87,10 +86,7 @@ fn short_train_then_eval() {
         &dir2.display().to_string(),
         "--json",
     ]);
-    let ck2 = last_json(&out)["checkpoint"]
-        .as_str()
-        .expect("checkpoint")
-        .to_string();
+    let ck2 = summary(&out).checkpoint;
     let a = std::fs::read(&ck).expect("ckpt");
     let b = std::fs::read(&ck2).expect("ckpt2");
     let (ha, da) = split_safetensors(&a);
@@ -111,40 +107,164 @@ fn short_train_then_eval() {
     assert!(err.contains("checksum mismatch"), "{err}");
 }
 
+/// A short in-process run, as the acceptance check trains it.
+const SMALL: [&str; 8] = [
+    "--steps", "2048", "--actors", "0", "--envs", "8", "--record", "none",
+];
+
+/// `train --config dir/cfg.toml` (holding `text`) with [`SMALL`] into `dir/run`.
+fn train_with_config(dir: &Path, text: &str, extra: &[&str]) -> std::process::Output {
+    std::fs::create_dir_all(dir).expect("dir");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, text).expect("write");
+    let run = dir.join("run").display().to_string();
+    let c = cfg.display().to_string();
+    let args = [
+        &["train", "--config", &c],
+        &SMALL[..],
+        &["--run-dir", &run, "--json"],
+    ];
+    learner(&[&args.concat()[..], extra].concat())
+}
+
+/// Exit 2 and exactly one stderr line, which contains every one of `needles`.
+#[track_caller]
+fn refused(out: &std::process::Output, needles: &[&str]) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` not in: {err}");
+    }
+    err
+}
+
 #[test]
 fn bad_config_is_a_one_line_error() {
     let dir = tmp("cfg");
-    std::fs::create_dir_all(&dir).expect("dir");
-    let cfg = dir.join("ppo.toml");
-    std::fs::write(&cfg, "gamma = 0.99\nlearning_rat = 0.1\n").expect("write");
-    let run = dir.join("run").display().to_string();
-    let out = learner(&[
-        "train",
-        "--steps",
-        "10",
-        "--config",
-        &cfg.display().to_string(),
-        "--run-dir",
-        &run,
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("ppo.toml") && err.contains("learning_rat"),
-        "{err}"
+    let out = train_with_config(&dir, "gamma = 0.99\nlearning_rat = 0.1\n", &[]);
+    refused(&out, &["cfg.toml:2: unknown field `learning_rat`"]);
+    let out = train_with_config(&dir, "clip = \"wide\"\n", &[]);
+    refused(
+        &out,
+        &["cfg.toml:1: clip: invalid type: string \"wide\", expected f64"],
     );
-    std::fs::write(&cfg, "clip = -1\n").expect("write");
+    let out = train_with_config(&dir, "[run]\nenv = \"pr2\"\n", &[]);
+    refused(&out, &["cfg.toml", "missing field"]);
+    assert!(!dir.join("run").exists(), "a refused run left a folder");
+}
+
+#[test]
+fn issue_12_absurd_ppo_values_are_refused_naming_key_value_and_range() {
+    let dir = tmp("absurd");
+    for (kv, range) in [
+        ("lr = 1e300", "(0, 1]"),
+        ("clip = 1e300", "(0, 1]"),
+        ("vf_coef = 1e300", "[0, 100]"),
+        ("ent_coef = 1e300", "[0, 1]"),
+        ("adam_eps = 1e300", "[1e-12, 0.01]"),
+        ("max_grad_norm = 1e300", "(0, 1000] or \"off\""),
+        ("obs_clip = 1e300", "(0, 1000] or \"off\""),
+        ("lr = -1", "(0, 1]"),
+        ("gamma = 1.5", "[0, 1]"),
+        ("epochs = 100000", "[1, 1000]"),
+    ] {
+        let out = train_with_config(&dir, &format!("{kv}\n"), &[]);
+        refused(&out, &[&format!("cfg.toml: {kv} is out of range {range}")]);
+        assert!(
+            !dir.join("run").exists(),
+            "{kv}: a refused run left a folder"
+        );
+    }
+    // Flags too, named as typed.
+    let out = train_with_config(&dir, "", &["--feature-dim", "100000"]);
+    refused(&out, &["--feature-dim 100000 is out of range [1, 1024]"]);
+}
+
+#[test]
+fn issue_12_extreme_but_legal_values_train() {
+    let dir = tmp("extremes");
+    let text = "gamma = 0.0\ngae_lambda = 0.0\nent_coef = 0.0\nvf_coef = 0.0\nmax_grad_norm = \"off\"\nobs_clip = \"off\"\n";
+    let out = train_with_config(&dir, text, &[]);
+    assert_ok(
+        &out,
+        "train with gamma = gae_lambda = ent_coef = vf_coef = 0 and clipping off",
+    );
+    assert_eq!(summary(&out).steps, 2048);
+    let rows = metrics(&dir.join("run"));
+    assert!(
+        rows.iter()
+            .all(|r| r.policy_loss.is_finite() && r.skipped_updates == 0)
+    );
+    // "off" is written back as "off", so the run resumes and repeats with it.
+    let written = std::fs::read_to_string(dir.join("run/config.toml")).expect("config.toml");
+    assert!(written.contains("max_grad_norm = \"off\"\n"), "{written}");
+    assert!(written.contains("obs_clip = \"off\"\n"), "{written}");
+}
+
+#[test]
+fn issue_12_a_run_repeats_bit_identically_from_its_own_config_toml() {
+    let (a, b, c) = (tmp("repeat_a"), tmp("repeat_b"), tmp("repeat_c"));
+    let (da, db, dc) = (
+        a.display().to_string(),
+        b.display().to_string(),
+        c.display().to_string(),
+    );
     let out = learner(&[
         "train",
         "--steps",
-        "10",
-        "--config",
-        &cfg.display().to_string(),
+        "4096",
+        "--actors",
+        "0",
+        "--envs",
+        "8",
+        "--record",
+        "none",
+        "--seed",
+        "5",
+        "--feature-dim",
+        "8",
         "--run-dir",
-        &run,
+        &da,
+        "--json",
     ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("field 'clip' = -1 must be positive"), "{err}");
+    assert_ok(&out, "train a");
+    let ck_a = summary(&out).checkpoint;
+    let cfg_a = a.join("config.toml").display().to_string();
+    let out = learner(&["train", "--config", &cfg_a, "--run-dir", &db, "--json"]);
+    assert_ok(&out, "train --config a/config.toml");
+    let ck_b = summary(&out).checkpoint;
+    assert!(
+        same_tensors(&ck_a, &ck_b),
+        "repeated from its config.toml, the run differs"
+    );
+    let text = |d: &Path| std::fs::read_to_string(d.join("config.toml")).expect("config.toml");
+    assert_eq!(text(&a), text(&b));
+    // Only flags typed on the command line override the file.
+    let out = learner(&[
+        "train",
+        "--config",
+        &cfg_a,
+        "--run-dir",
+        &dc,
+        "--seed",
+        "6",
+        "--steps",
+        "2048",
+        "--json",
+    ]);
+    assert_ok(&out, "train --config a/config.toml --seed 6");
+    let expected = text(&a)
+        .replace("seed = 5\n", "seed = 6\n")
+        .replace("steps = 4096\n", "steps = 2048\n");
+    assert_eq!(text(&c), expected);
+    // --resume keeps the run's own config.toml and refuses another one.
+    let out = learner(&["train", "--resume", "--run-dir", &db, "--config", &cfg_a]);
+    refused(
+        &out,
+        &["--config", "a resumed run keeps its own config.toml"],
+    );
 }
 
 #[test]

@@ -48,7 +48,7 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
             let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
                 .map_err(anyhow::Error::msg)?;
             let mut state = LearnerState::new(&pol, env.layout(), &cfg, n_envs, 1);
-            let norm = state.obs_stats.normaliser(cfg.obs_clip as f32);
+            let norm = cfg.normaliser(&state.obs_stats);
             let mut group = EnvGroup::new(kind, 1, 0, n_envs);
             let rollout = group.collect(&pol, &state.params, &norm, 1, cfg.steps_per_env(n_envs));
             let obs = norm.apply_vec(&rollout.obs()[..n_envs * pol.obs_dim]);

@@ -3,6 +3,8 @@
 //! off, so the figures show what processes and IPC cost; `--record` costs are measured apart.
 
 use crate::experiment::children_cpu_s;
+use anyhow::Context;
+use ganglion_common::metrics::TrainSummary;
 use serde_json::json;
 use std::process::Command;
 use std::time::Instant;
@@ -76,10 +78,9 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
                 .last()
                 .unwrap_or("train failed")
         );
-        let stdout = String::from_utf8_lossy(&run.stdout);
-        let summary: serde_json::Value =
-            serde_json::from_str(stdout.lines().last().unwrap_or("{}"))?;
-        let sps = summary["steps_per_s"].as_f64().unwrap_or(f64::NAN);
+        let summary = TrainSummary::from_stdout(&String::from_utf8_lossy(&run.stdout))
+            .with_context(|| format!("bench train {key}"))?;
+        let sps = summary.steps_per_s;
         let util = cpu / (wall * cores());
         out[format!("{key}_steps_per_s")] = json!(sps);
         out[format!("{key}_cpu_utilisation")] = json!(util);

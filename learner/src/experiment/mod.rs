@@ -13,6 +13,7 @@ pub use report::report;
 
 use anyhow::Context;
 use ganglion_common::env::EnvKind;
+use ganglion_common::metrics::TrainSummary;
 use ganglion_common::signals;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -266,9 +267,10 @@ fn last_json_line(out: &[u8]) -> Option<Value> {
         .find_map(|l| serde_json::from_str(l).ok())
 }
 
-/// Runs `bin args…` with the sweep's actor binary; its stderr goes to the terminal. Ctrl-C
-/// (or SIGTERM) on the sweep is passed on, so the run checkpoints before the sweep stops.
-fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Result<Value> {
+/// Runs `bin args…` with the sweep's actor binary and returns its stdout; its stderr goes to
+/// the terminal. Ctrl-C (or SIGTERM) on the sweep is passed on, so the run checkpoints before
+/// the sweep stops.
+fn run_stdout(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Result<String> {
     let mut child = Command::new(bin)
         .args(args)
         .env("GANGLION_ACTOR_BIN", actor)
@@ -297,7 +299,13 @@ fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Re
     };
     let out = reader.join().unwrap_or_default();
     anyhow::ensure!(status.success(), "{what} failed ({status})");
-    last_json_line(&out).with_context(|| format!("{what} printed no JSON summary"))
+    Ok(String::from_utf8_lossy(&out).into_owned())
+}
+
+/// As [`run_stdout`], for a command that ends with one JSON line.
+fn run_json(bin: &Path, actor: &Path, args: &[String], what: &str) -> anyhow::Result<Value> {
+    let out = run_stdout(bin, actor, args, what)?;
+    last_json_line(out.as_bytes()).with_context(|| format!("{what} printed no JSON summary"))
 }
 
 pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
@@ -440,7 +448,10 @@ fn one_run(
         .to_vec()
     };
     let (cpu0, wall0) = (children_cpu_s(), Instant::now());
-    let trained = run_json(bins.0, bins.1, &train_args, &format!("train {}", run.name));
+    let what = format!("train {}", run.name);
+    let trained = run_stdout(bins.0, bins.1, &train_args, &what).and_then(|out| {
+        TrainSummary::from_stdout(&out).with_context(|| format!("{what} printed no summary"))
+    });
     // Time is summed across resumes, including a start that failed.
     let mut time = read_json(&dir.join("time.json"))
         .unwrap_or(json!({"wall_s": 0.0, "cpu_s": 0.0, "starts": 0}));
@@ -452,14 +463,11 @@ fn one_run(
     }
     let trained = trained?;
     anyhow::ensure!(
-        trained["interrupted"] != true,
+        !trained.interrupted,
         "{} interrupted at its checkpoint; run the same command again to resume the sweep",
         run.name
     );
-    let ck = trained["checkpoint"]
-        .as_str()
-        .context("train gave no checkpoint")?
-        .to_string();
+    let ck = trained.checkpoint.display().to_string();
     let eval_args = [
         "eval",
         "--checkpoint",
@@ -490,7 +498,7 @@ fn one_run(
     let described = run_json(bins.0, bins.1, &describe_args, "describe")?;
     let result = json!({
         "name": run.name, "variant": VARIANTS[run.variant].0, "env": p.env.name(), "policy": policy, "head": head,
-        "k": run.k, "seed": run.seed, "steps": trained["steps"], "wall_s": time["wall_s"], "cpu_s": time["cpu_s"],
+        "k": run.k, "seed": run.seed, "steps": trained.steps, "wall_s": time["wall_s"], "cpu_s": time["cpu_s"],
         "starts": time["starts"], "train": trained, "eval": eval, "params": described["params"],
     });
     write_json(&dir.join("result.json"), &result)

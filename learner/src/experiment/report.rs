@@ -3,6 +3,7 @@
 
 use super::VARIANTS;
 use anyhow::Context;
+use ganglion_common::metrics;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -66,17 +67,10 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
         };
         let r: Value = serde_json::from_slice(&bytes)
             .with_context(|| format!("{}: result.json", run.display()))?;
-        let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap_or_default();
-        let curve = metrics
-            .lines()
-            .skip(1)
-            .filter_map(|l| {
-                let f: Vec<&str> = l.split(',').collect();
-                Some((
-                    f.first()?.parse().ok()?,
-                    f.get(5)?.parse::<f64>().ok().filter(|x| x.is_finite())?,
-                ))
-            })
+        let curve = metrics::read(&run.join("metrics.csv"))?
+            .into_iter()
+            .filter(|m| m.mean_return.is_finite())
+            .map(|m| (m.step, m.mean_return))
             .collect();
         rows.push(Row { r, curve });
     }

@@ -1,0 +1,303 @@
+//! What `train` reports, as types every reader shares: [`MetricsRow`], one row of a run's
+//! `metrics.csv`, and [`TrainSummary`], the JSON line `train --json` ends with.
+//!
+//! `metrics.csv` is written and read by column name through serde, so renaming a field
+//! changes the header that readers look up: a reader that still wants the old name fails on
+//! the file, loudly, instead of reading another column.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One PPO iteration, as a row of `metrics.csv`. The header is the serde names below.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsRow {
+    /// Env steps so far.
+    pub step: u64,
+    pub iteration: u64,
+    /// Seconds since this learner start.
+    pub wall_s: f64,
+    /// Steps per second since this learner start.
+    pub steps_per_s: f64,
+    /// Episodes that ended in this iteration.
+    pub episodes: usize,
+    /// Their mean return; NaN when none ended.
+    pub mean_return: f64,
+    /// Their mean length in steps; NaN when none ended.
+    pub mean_length: f64,
+    #[serde(rename = "loss/policy")]
+    pub policy_loss: f64,
+    #[serde(rename = "loss/value")]
+    pub value_loss: f64,
+    #[serde(rename = "loss/entropy")]
+    pub entropy: f64,
+    #[serde(rename = "diag/approx_kl")]
+    pub approx_kl: f64,
+    #[serde(rename = "diag/clip_frac")]
+    pub clip_frac: f64,
+    #[serde(rename = "diag/explained_var")]
+    pub explained_var: f64,
+    #[serde(rename = "diag/grad_norm")]
+    pub grad_norm: f64,
+    /// Minibatch updates skipped by the NaN guard.
+    #[serde(rename = "diag/skipped_updates")]
+    pub skipped_updates: usize,
+    /// Learning rate of this iteration.
+    pub lr: f64,
+    /// Seconds spent collecting.
+    #[serde(rename = "perf/collect_s")]
+    pub collect_s: f64,
+    /// Seconds spent in the PPO update.
+    #[serde(rename = "perf/update_s")]
+    pub update_s: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    #[error("{path}: {message}")]
+    File { path: PathBuf, message: String },
+    #[error("train's JSON summary: {0}")]
+    Summary(String),
+}
+
+fn file_error(path: &Path, e: impl std::fmt::Display) -> MetricsError {
+    MetricsError::File {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// The header line of `metrics.csv`, without its newline.
+pub fn header() -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // Serialising into memory cannot fail.
+    let _ = w.serialize(MetricsRow::default());
+    let bytes = w.into_inner().unwrap_or_default();
+    let text = String::from_utf8_lossy(&bytes);
+    text.lines().next().unwrap_or_default().to_string()
+}
+
+/// Appends rows to a run's `metrics.csv`, one flushed line per iteration.
+pub struct MetricsWriter {
+    path: PathBuf,
+    csv: csv::Writer<std::fs::File>,
+}
+
+impl MetricsWriter {
+    /// Opens `path` for appending. A new or empty file gets the header; an existing file must
+    /// start with the same header, so a resumed run never appends rows under other columns.
+    pub fn open(path: &Path) -> Result<Self, MetricsError> {
+        let existing = match std::fs::read_to_string(path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(e) => return Err(file_error(path, e)),
+        };
+        let want = header();
+        if let Some(first) = existing.lines().next()
+            && first != want
+        {
+            return Err(file_error(
+                path,
+                format!(
+                    "its header is not this version's ({want}); resume with the version that started the run"
+                ),
+            ));
+        }
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| file_error(path, e))?;
+        let mut csv = csv::WriterBuilder::new().has_headers(false).from_writer(f);
+        if existing.is_empty() {
+            csv.write_record(want.split(','))
+                .and_then(|_| Ok(csv.flush()?))
+                .map_err(|e| file_error(path, e))?;
+        }
+        Ok(MetricsWriter {
+            path: path.to_path_buf(),
+            csv,
+        })
+    }
+
+    pub fn write(&mut self, row: &MetricsRow) -> Result<(), MetricsError> {
+        self.csv
+            .serialize(row)
+            .and_then(|_| Ok(self.csv.flush()?))
+            .map_err(|e| file_error(&self.path, e))
+    }
+}
+
+/// Every row of a `metrics.csv`, read by column name. A missing or unknown column or a field
+/// that does not parse is an error naming the file and the line.
+pub fn read(path: &Path) -> Result<Vec<MetricsRow>, MetricsError> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| file_error(path, e))?;
+    r.deserialize()
+        .map(|row| row.map_err(|e| file_error(path, csv_message(&e))))
+        .collect()
+}
+
+/// A csv error in one line: where it is and what is wrong.
+fn csv_message(e: &csv::Error) -> String {
+    match (e.position(), e.kind()) {
+        (Some(p), csv::ErrorKind::Deserialize { err, .. }) => match err.field() {
+            Some(field) => format!("line {}: field {}: {}", p.line(), field + 1, err.kind()),
+            None => format!("line {}: {}", p.line(), err.kind()),
+        },
+        _ => e.to_string(),
+    }
+}
+
+/// The JSON line `train --json` ends with; `experiment`, `bench train` and the tests read it
+/// back as this type.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Env steps the run has taken, over all its starts.
+    pub steps: u64,
+    pub iterations: u64,
+    /// Seconds of this learner start.
+    pub wall_s: f64,
+    /// Steps per second of this learner start (0 when it trained nothing).
+    pub steps_per_s: f64,
+    /// Mean return of the episodes of the last iteration in which some ended.
+    pub mean_return: Option<f64>,
+    /// Minibatch updates skipped by the NaN guard.
+    pub skipped_updates: usize,
+    pub actors: usize,
+    /// Actors respawned after a crash.
+    pub respawns: u64,
+    /// Rollout samples refused by their checks.
+    pub dropped_samples: u64,
+    /// Stopped by Ctrl-C or SIGTERM before its last iteration.
+    pub interrupted: bool,
+    pub run_dir: PathBuf,
+    /// The checkpoint of the last iteration.
+    pub checkpoint: PathBuf,
+}
+
+impl TrainSummary {
+    /// The summary in the last line of `stdout` that is a JSON object.
+    pub fn from_stdout(stdout: &str) -> Result<Self, MetricsError> {
+        let line = stdout
+            .lines()
+            .rev()
+            .find(|l| l.trim_start().starts_with('{'))
+            .ok_or_else(|| MetricsError::Summary("no JSON line on stdout".into()))?;
+        serde_json::from_str(line).map_err(|e| MetricsError::Summary(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let p =
+            std::env::temp_dir().join(format!("ganglion-metrics-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_file(&p);
+        p
+    }
+
+    #[test]
+    fn header_keeps_the_published_column_names() {
+        assert_eq!(
+            header(),
+            "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s"
+        );
+    }
+
+    #[test]
+    fn rows_read_back_by_name_including_nan() {
+        let path = tmp("roundtrip.csv");
+        let rows = [
+            MetricsRow {
+                step: 2048,
+                iteration: 1,
+                mean_return: f64::NAN,
+                lr: 3e-4,
+                ..MetricsRow::default()
+            },
+            MetricsRow {
+                step: 4096,
+                iteration: 2,
+                episodes: 3,
+                mean_return: -12.5,
+                ..MetricsRow::default()
+            },
+        ];
+        let mut w = MetricsWriter::open(&path).expect("open");
+        w.write(&rows[0]).expect("write");
+        drop(w);
+        // A resumed run appends under the same header.
+        let mut w = MetricsWriter::open(&path).expect("reopen");
+        w.write(&rows[1]).expect("write");
+        let back = read(&path).expect("read");
+        assert_eq!(back.len(), 2);
+        assert!(back[0].mean_return.is_nan());
+        assert_eq!(back[0].lr, 3e-4);
+        assert_eq!(back[1], rows[1]);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn columns_are_found_by_name_not_position() {
+        let path = tmp("reordered.csv");
+        let h = header();
+        let mut cols: Vec<&str> = h.split(',').collect();
+        cols.swap(0, 5);
+        let mut vals = vec!["0"; cols.len()];
+        vals[0] = "-7.5"; // now the mean_return column
+        vals[5] = "8192"; // now the step column
+        std::fs::write(&path, format!("{}\n{}\n", cols.join(","), vals.join(","))).expect("write");
+        let rows = read(&path).expect("read");
+        assert_eq!((rows[0].step, rows[0].mean_return), (8192, -7.5));
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn a_renamed_or_bad_column_is_an_error_naming_the_file() {
+        let path = tmp("renamed.csv");
+        let renamed = header().replace("mean_return", "avg_return");
+        let row = vec!["0"; renamed.split(',').count()].join(",");
+        std::fs::write(&path, format!("{renamed}\n{row}\n")).expect("write");
+        let err = read(&path).expect_err("renamed column").to_string();
+        assert!(err.starts_with(&path.display().to_string()), "{err}");
+        assert!(
+            err.contains("avg_return") || err.contains("mean_return"),
+            "{err}"
+        );
+        assert!(
+            MetricsWriter::open(&path).is_err(),
+            "appending under another header"
+        );
+        let mut bad = vec!["0"; header().split(',').count()];
+        bad[1] = "two";
+        std::fs::write(&path, format!("{}\n{}\n", header(), bad.join(","))).expect("write");
+        let err = read(&path).expect_err("bad field").to_string();
+        assert!(err.contains("line 2: field 2"), "{err}");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn summary_round_trips_through_its_json_line() {
+        let s = TrainSummary {
+            steps: 4096,
+            iterations: 2,
+            wall_s: 1.5,
+            steps_per_s: 2730.7,
+            mean_return: None,
+            skipped_updates: 0,
+            actors: 0,
+            respawns: 0,
+            dropped_samples: 0,
+            interrupted: false,
+            run_dir: "runs/a".into(),
+            checkpoint: "runs/a/checkpoints/ckpt-000002.safetensors".into(),
+        };
+        let line = serde_json::to_string(&s).expect("serialises");
+        assert!(line.contains("\"mean_return\":null"), "{line}");
+        let stdout = format!("progress\n{line}\n");
+        assert_eq!(TrainSummary::from_stdout(&stdout).expect("reads back"), s);
+        assert!(TrainSummary::from_stdout("{\"steps\": 1}").is_err());
+    }
+}
