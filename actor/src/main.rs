@@ -10,7 +10,7 @@
 
 use clap::Parser;
 use ganglion_common::checkpoint;
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::EnvSpec;
 use ganglion_common::episode::EnvTracker;
 use ganglion_common::policy::Policy;
 use ganglion_common::rollout::{EnvGroup, RolloutMut};
@@ -85,7 +85,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         cli.actor_id,
         run.actors
     );
-    let kind: EnvKind = run.env_kind().map_err(anyhow::Error::msg)?;
+    let kind: EnvSpec = run.env_spec().map_err(anyhow::Error::msg)?;
     let spec = run.spec().map_err(anyhow::Error::msg)?;
     let env = kind.make();
     let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())

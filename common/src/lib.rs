@@ -32,7 +32,7 @@ pub mod wire;
 
 /// The everyday types.
 pub mod prelude {
-    pub use crate::env::{Env, EnvError, EnvKind, StepOutcome};
+    pub use crate::env::{Env, EnvError, EnvKind, EnvSpec, ObsSet, StepOutcome};
     pub use crate::robot::{JointGraph, NodeId, NodeType, Robot};
 }
 

@@ -7,7 +7,7 @@
 //! A rollout is one flat `[f32]` buffer of sections (see [`RolloutShape`]), so an actor can
 //! write it straight into a loaned shared-memory sample and the learner can read it in place.
 
-use crate::env::{Env, EnvKind};
+use crate::env::{Env, EnvSpec};
 use crate::episode::EnvCursor;
 use crate::norm::Normaliser;
 use crate::policy::Policy;
@@ -273,35 +273,36 @@ pub fn action_stream(run_seed: u64, g: usize, version: u64) -> Rng {
 impl EnvGroup {
     /// Envs `first_global..first_global + n` of a run seeded `run_seed`, each at the start of
     /// its first episode.
-    pub fn new(kind: EnvKind, run_seed: u64, first_global: usize, n: usize) -> Self {
-        Self::fresh(kind, run_seed, first_global, n, 0)
+    pub fn new(spec: impl Into<EnvSpec>, run_seed: u64, first_global: usize, n: usize) -> Self {
+        Self::fresh(spec, run_seed, first_global, n, 0)
     }
 
     /// As [`EnvGroup::new`] after `restart` respawns of these envs' actor: a respawned actor's
     /// envs draw fresh episodes instead of replaying its predecessor's.
     pub fn fresh(
-        kind: EnvKind,
+        spec: impl Into<EnvSpec>,
         run_seed: u64,
         first_global: usize,
         n: usize,
         restart: u32,
     ) -> Self {
         let cursors = vec![EnvCursor::fresh(restart); n];
-        Self::restore(kind, run_seed, first_global, &cursors).expect("fresh cursors replay")
+        Self::restore(spec, run_seed, first_global, &cursors).expect("fresh cursors replay")
     }
 
     /// Envs `first_global..` put back where `cursors` say: each is reset to its episode's seed
     /// and replays the episode's actions, bit for bit what the original run did.
     pub fn restore(
-        kind: EnvKind,
+        spec: impl Into<EnvSpec>,
         run_seed: u64,
         first_global: usize,
         cursors: &[EnvCursor],
     ) -> Result<Self, String> {
+        let spec = spec.into();
         let mut envs: Vec<Box<dyn Env>> = Vec::with_capacity(cursors.len());
         for (i, c) in cursors.iter().enumerate() {
             let g = first_global + i;
-            let mut env = kind.make();
+            let mut env = spec.make();
             env.reset(episode_seed(run_seed, g, c.restart, c.episode));
             let a = env.action_dim();
             for (t, act) in c.actions.chunks(a).enumerate() {
@@ -450,12 +451,18 @@ impl EnvGroup {
 }
 
 /// Envs `0..n_envs` of a run split into `parts` consecutive groups (for threads).
-pub fn split_groups(kind: EnvKind, run_seed: u64, n_envs: usize, parts: usize) -> Vec<EnvGroup> {
+pub fn split_groups(
+    spec: impl Into<EnvSpec>,
+    run_seed: u64,
+    n_envs: usize,
+    parts: usize,
+) -> Vec<EnvGroup> {
+    let spec = spec.into();
     let parts = parts.clamp(1, n_envs.max(1));
     (0..parts)
         .map(|p| {
             let (lo, hi) = (p * n_envs / parts, (p + 1) * n_envs / parts);
-            EnvGroup::new(kind, run_seed, lo, hi - lo)
+            EnvGroup::new(spec, run_seed, lo, hi - lo)
         })
         .collect()
 }

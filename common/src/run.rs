@@ -1,7 +1,7 @@
 //! What a run folder tells every process of the run: the `[run]` table of `config.toml` and
 //! the `pipeline.toml` of the current learner start.
 
-use crate::env::EnvKind;
+use crate::env::{EnvKind, EnvSpec};
 use crate::knob::{self, KnobError};
 use crate::policy::{HeadKind, PolicyKind, PolicySpec};
 use serde::{Deserialize, Serialize};
@@ -13,6 +13,10 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct RunSection {
     pub env: String,
+    /// What the nodes observe (`--obs`). Absent in runs written before observation sets
+    /// existed, which used the task's default (pr2: `jacobian`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs: Option<String>,
     pub policy: String,
     pub feature_dim: usize,
     pub head: String,
@@ -86,6 +90,9 @@ impl RunSection {
             parsed.map_err(|reason| KnobError::invalid(key, format!("{value:?}"), reason))
         };
         name("env", &self.env, self.env_kind().map(|_| ()))?;
+        if let Some(obs) = &self.obs {
+            name("obs", obs, self.env_spec().map(|_| ()))?;
+        }
         name(
             "policy",
             &self.policy,
@@ -114,6 +121,12 @@ impl RunSection {
 
     pub fn env_kind(&self) -> Result<EnvKind, String> {
         self.env.parse()
+    }
+
+    /// The task and its observation set.
+    pub fn env_spec(&self) -> Result<EnvSpec, String> {
+        let obs = self.obs.as_deref().map(str::parse).transpose()?;
+        EnvSpec::new(self.env_kind()?, obs)
     }
 
     pub fn spec(&self) -> Result<PolicySpec, String> {

@@ -220,3 +220,61 @@ fn pr2_reach_signal_is_the_descent_of_half_the_squared_distance() {
         );
     }
 }
+
+/// Issue 14: pr2's observation sets lay out the same numbers: every field of `nervenet` and
+/// `broadcast` equals the field of the same name in `jacobian`, step by step, and each set has
+/// the documented widths.
+#[test]
+fn pr2_observation_sets_share_their_numbers() {
+    use ganglion_common::env::{EnvSpec, ObsSet};
+    let make = |obs| {
+        EnvSpec::new(EnvKind::Pr2, Some(obs))
+            .expect("pr2 offers it")
+            .make()
+    };
+    let mut full = make(ObsSet::Jacobian);
+    let widths = [
+        (ObsSet::NerveNet, 9 + 7 * 2),
+        (ObsSet::Broadcast, 9 + 7 * 5),
+    ];
+    for (obs, dim) in widths {
+        let mut env = make(obs);
+        assert_eq!(env.layout().dim, dim, "{obs}");
+        assert_eq!(env.obs_set(), obs);
+        full.reset(21);
+        env.reset(21);
+        let action = [0.5f32, -0.3, 0.2, 0.1, -0.4, 0.3, 0.0];
+        for _ in 0..20 {
+            let (a, b) = (
+                full.step(&action).expect("step"),
+                env.step(&action).expect("step"),
+            );
+            assert_eq!(a, b, "{obs}: same dynamics and reward");
+            for (s, f) in env.layout().nodes.iter().zip(&full.layout().nodes) {
+                let field = |slice: &ganglion_common::env::NodeSlice, o: &[f32], name: &str| {
+                    let mut at = slice.offset;
+                    for (n, w) in &slice.fields {
+                        if *n == name {
+                            return o[at..at + w].to_vec();
+                        }
+                        at += w;
+                    }
+                    Vec::new()
+                };
+                for (name, _) in &s.fields {
+                    let (mine, theirs) = (field(s, env.obs(), name), field(f, full.obs(), name));
+                    if name == &"end_to_target" && theirs.is_empty() {
+                        // jacobian's root has no end_to_target: it is target − end.
+                        let e = field(f, full.obs(), "end_pos");
+                        let t = field(f, full.obs(), "target_pos");
+                        let want: Vec<f32> = (0..3).map(|i| t[i] - e[i]).collect();
+                        assert_eq!(mine, want, "{obs} root end_to_target");
+                    } else {
+                        assert_eq!(mine, theirs, "{obs} node {} field {name}", s.node.0);
+                    }
+                }
+            }
+        }
+    }
+    assert!(EnvSpec::new(EnvKind::Centipede, Some(ObsSet::Broadcast)).is_err());
+}

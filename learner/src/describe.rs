@@ -1,12 +1,13 @@
 //! `describe`: the graph, observation layout and action bounds of a task.
 
-use ganglion_common::env::{Env, EnvKind};
+use ganglion_common::env::{Env, EnvSpec};
 use ganglion_common::policy::{Policy, PolicySpec};
 use ganglion_common::robot::NodeType;
 use serde_json::json;
 
-pub fn run(kind: EnvKind, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
-    let env = kind.make();
+pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
+    let kind = env_spec.kind;
+    let env = env_spec.make();
     let policy = spec
         .map(|s| Policy::new(s, env.graph(), env.layout(), env.action_dim()))
         .transpose()
@@ -32,6 +33,13 @@ pub fn run(kind: EnvKind, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Re
         env.frame_skip(),
         env.max_steps()
     );
+    println!(
+        "observation set {}: {}",
+        env_spec.obs,
+        env_spec.obs.describe(kind)
+    );
+    let others: Vec<&str> = kind.obs_sets().iter().map(|o| o.name()).collect();
+    println!("(sets of {kind}: {}; choose with --obs)", others.join(", "));
     println!(
         "\n{:>4}  {:<24} {:<6} {:>6} {:>6}  {:<7} fields",
         "node", "name", "type", "offset", "width", "action"
@@ -106,6 +114,9 @@ fn to_json(env: &dyn Env) -> serde_json::Value {
         .collect();
     json!({
         "env": env.kind().name(),
+        "obs": env.obs_set().name(),
+        "obs_description": env.obs_set().describe(env.kind()),
+        "obs_sets": env.kind().obs_sets().iter().map(|o| o.name()).collect::<Vec<_>>(),
         "nodes": nodes,
         "edges": g.edges().iter().map(|(a, b)| [a.0, b.0]).collect::<Vec<_>>(),
         "actuators": env.action_dim(),

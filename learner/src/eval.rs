@@ -3,7 +3,7 @@
 use crate::run::RunFile;
 use anyhow::Context;
 use ganglion_common::checkpoint;
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::policy::Policy;
 use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
 use ganglion_common::rng::derive_seed;
@@ -37,8 +37,9 @@ pub fn run(
         &meta.config,
         &format!("{}: metadata 'config'", path.display()),
     )?;
-    let kind = run.env_kind()?;
-    let probe = kind.make();
+    let env_spec = run.env_spec()?;
+    let kind = env_spec.kind;
+    let probe = env_spec.make();
     let policy = Policy::new(
         run.spec()?,
         probe.graph(),
@@ -77,7 +78,7 @@ pub fn run(
             version,
         };
         results.extend(run_batch(
-            kind,
+            env_spec,
             &policy,
             &ck.params,
             &norm,
@@ -102,7 +103,7 @@ struct Batch {
 }
 
 fn run_batch(
-    kind: EnvKind,
+    env_spec: EnvSpec,
     policy: &Policy,
     params: &[f32],
     norm: &ganglion_common::norm::Normaliser,
@@ -110,7 +111,8 @@ fn run_batch(
     mut rec: Option<&mut Recorder>,
 ) -> Vec<Episode> {
     let (first, n) = (b.first, b.n);
-    let mut envs: Vec<_> = (0..n).map(|_| kind.make()).collect();
+    let kind = env_spec.kind;
+    let mut envs: Vec<_> = (0..n).map(|_| env_spec.make()).collect();
     let mut start_metric = vec![0.0f64; n];
     for (i, e) in envs.iter_mut().enumerate() {
         let s = derive_seed(b.seed, &[STREAM_EVAL, (first + i) as u64]);

@@ -23,7 +23,7 @@ mod train_args;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
 use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -51,6 +51,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, default_value = "pr2", value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         #[command(flatten)]
         policy: PolicyArgs,
         /// Env steps to train for, rounded up to whole iterations [default: 1000000; with
@@ -120,6 +124,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         /// Also count the parameters of this policy: mlp, nervenet or individual.
         #[arg(long, value_parser = parse_policy)]
         policy: Option<PolicyKind>,
@@ -157,6 +165,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         /// Episode seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -241,6 +253,10 @@ fn parse_head(s: &str) -> Result<HeadKind, String> {
     s.parse()
 }
 
+fn parse_obs(s: &str) -> Result<ObsSet, String> {
+    s.parse()
+}
+
 /// `train`'s options, each marked with whether it was typed on the command line, so that
 /// only those override a `--config` file.
 fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
@@ -249,6 +265,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         .ok_or_else(|| anyhow::anyhow!("train: no parsed arguments"))?;
     let Command::Train {
         env,
+        obs,
         policy,
         steps,
         seed,
@@ -268,6 +285,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
     };
     Ok(TrainArgs {
         env: flag(m, "env", env),
+        obs,
         policy: flag(m, "policy", policy.policy),
         feature_dim: flag(m, "feature_dim", policy.feature_dim),
         head: flag(m, "head", policy.head),
@@ -307,12 +325,13 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
         Command::Describe {
             env,
+            obs,
             policy,
             feature_dim,
             head,
             json,
         } => describe::run(
-            env,
+            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
             policy.map(|kind| PolicySpec {
                 kind,
                 k: feature_dim,
@@ -344,10 +363,16 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => bench::ipc(floats, repeats, json),
         Command::Rollout {
             env,
+            obs,
             seed,
             actions,
             json,
-        } => rollout::run(env, seed, actions, json),
+        } => rollout::run(
+            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
+            seed,
+            actions,
+            json,
+        ),
         Command::Experiment(a) => experiment::experiment(a),
         Command::Report { dir } => experiment::report(&dir),
         Command::Replay(a) => replay::run(a),

@@ -1,7 +1,7 @@
 //! `replay`: summaries, single episodes, bit-exact verification and repair of recordings.
 
 use anyhow::Context;
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::record::{self, EpisodeRecord, FileScan};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -231,7 +231,11 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     let mut poses = Vec::new();
     for (n, e) in episodes.iter().enumerate() {
         let kind: EnvKind = e.info.env_kind.parse().map_err(anyhow::Error::msg)?;
-        let mut env = kind.make();
+        let obs = e.info.obs.as_deref().map(str::parse).transpose();
+        let spec = obs
+            .and_then(|o| EnvSpec::new(kind, o))
+            .map_err(anyhow::Error::msg)?;
+        let mut env = spec.make();
         env.reset(e.info.seed);
         for (s, recorded) in e.steps.iter().zip(&e.poses) {
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();

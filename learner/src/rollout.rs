@@ -1,6 +1,6 @@
 //! `rollout`: one episode with zero or random actions, summarised by a bit-exact state hash.
 
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::EnvSpec;
 use ganglion_common::rng::{Rng, derive_seed};
 use serde_json::json;
 use std::str::FromStr;
@@ -35,8 +35,9 @@ impl BitHash {
     }
 }
 
-pub fn run(kind: EnvKind, seed: u64, actions: Actions, as_json: bool) -> anyhow::Result<()> {
-    let mut env = kind.make();
+pub fn run(spec: EnvSpec, seed: u64, actions: Actions, as_json: bool) -> anyhow::Result<()> {
+    let kind = spec.kind;
+    let mut env = spec.make();
     env.reset(seed);
     let mut rng = Rng::new(derive_seed(seed, &[0x4143_5453]));
     let mut hash = BitHash(0xCBF2_9CE4_8422_2325);
@@ -72,7 +73,7 @@ pub fn run(kind: EnvKind, seed: u64, actions: Actions, as_json: bool) -> anyhow:
     };
     let hash = format!("{:016x}", hash.0);
     if as_json {
-        let j = json!({"env": kind.name(), "seed": seed, "steps": env.t(), "return": ret, "outcome": outcome, "hash": hash});
+        let j = json!({"env": kind.name(), "obs": spec.obs.name(), "seed": seed, "steps": env.t(), "return": ret, "outcome": outcome, "hash": hash});
         println!("{j}");
     } else {
         println!(

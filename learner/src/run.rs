@@ -3,7 +3,7 @@
 
 use crate::config::PpoConfig;
 use anyhow::Context;
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::knob::KnobError;
 use ganglion_common::policy::PolicySpec;
 pub use ganglion_common::run::RunSection;
@@ -66,8 +66,9 @@ impl RunFile {
         Ok(())
     }
 
-    pub fn env_kind(&self) -> anyhow::Result<EnvKind> {
-        self.run.env_kind().map_err(anyhow::Error::msg)
+    /// The task and its observation set.
+    pub fn env_spec(&self) -> anyhow::Result<EnvSpec> {
+        self.run.env_spec().map_err(anyhow::Error::msg)
     }
 
     pub fn spec(&self) -> anyhow::Result<PolicySpec> {
@@ -205,6 +206,7 @@ mod tests {
     fn section() -> RunSection {
         RunSection {
             env: "pr2".into(),
+            obs: None,
             policy: "individual".into(),
             feature_dim: 4,
             head: "linear".into(),

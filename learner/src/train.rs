@@ -9,7 +9,7 @@ use crate::run::{self, RunFile};
 use crate::train_args::TrainArgs;
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Checkpoint, Meta};
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::EnvSpec;
 use ganglion_common::episode::EnvTracker;
 use ganglion_common::metrics::{MetricsRow, MetricsWriter, TrainSummary};
 use ganglion_common::norm::Normaliser;
@@ -28,7 +28,7 @@ struct Setup {
     run_file: RunFile,
     config_text: String,
     cfg: PpoConfig,
-    kind: EnvKind,
+    kind: EnvSpec,
     policy: Policy,
     state: LearnerState,
     tracker: EnvTracker,
@@ -320,14 +320,14 @@ fn mean_episode(episodes: &[(f64, usize)]) -> (f64, f64) {
 fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     let run_file = args.fresh_run_file()?;
     let r = &run_file.run;
-    let (kind, spec) = (run_file.env_kind()?, run_file.spec()?);
+    let (kind, spec) = (run_file.env_spec()?, run_file.spec()?);
     let env = kind.make();
     let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
         .map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
     let dir = args
         .run_dir
         .clone()
-        .unwrap_or_else(|| run::default_dir(kind, &spec));
+        .unwrap_or_else(|| run::default_dir(kind.kind, &spec));
     if dir.join("config.toml").exists() {
         anyhow::bail!(
             "{} already holds a run; continue it with --resume, or pick another --run-dir",
@@ -370,7 +370,7 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
     if let Some(steps) = args.steps {
         run_file.run.steps = steps;
     }
-    let kind = run_file.env_kind()?;
+    let kind = run_file.env_spec()?;
     let env = kind.make();
     let policy = Policy::new(
         run_file.spec()?,
@@ -425,7 +425,7 @@ fn finish_setup(
     dir: PathBuf,
     lock: run::Lock,
     run_file: RunFile,
-    kind: EnvKind,
+    kind: EnvSpec,
     policy: Policy,
     (state, tracker): (LearnerState, EnvTracker),
     (start, resumed_from): (u32, Option<PathBuf>),

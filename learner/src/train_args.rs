@@ -4,7 +4,7 @@
 
 use crate::config::PpoConfig;
 use crate::run::{ConfigFile, RunFile, RunSection};
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
 use ganglion_common::knob::run as ranges;
 use ganglion_common::policy::{HeadKind, PolicyKind};
 use std::path::PathBuf;
@@ -33,6 +33,8 @@ impl<T> Flag<T> {
 /// that only what the user typed overrides the file.
 pub struct TrainArgs {
     pub env: Flag<EnvKind>,
+    /// `--obs`, when given.
+    pub obs: Option<ObsSet>,
     pub policy: Flag<PolicyKind>,
     pub feature_dim: Flag<usize>,
     pub head: Flag<HeadKind>,
@@ -92,8 +94,19 @@ impl TrainArgs {
         );
         let actors = self.actors.clone().over(b.map(|r| r.actors));
         let envs = self.envs(actors, b.map(|r| r.envs))?;
+        let kind = self.env.clone().over(env);
+        // The file's observation set carries over only to the file's own task.
+        let file_obs = b
+            .filter(|_| env == Some(kind))
+            .map(RunSection::env_spec)
+            .transpose()
+            .map_err(anyhow::Error::msg)?
+            .map(|s| s.obs);
+        let env_spec =
+            EnvSpec::new(kind, self.obs.or(file_obs)).map_err(|e| anyhow::anyhow!("--obs: {e}"))?;
         let run = RunSection {
-            env: self.env.clone().over(env).name().into(),
+            env: kind.name().into(),
+            obs: Some(env_spec.obs.name().into()),
             policy: self.policy.clone().over(spec.map(|s| s.kind)).name().into(),
             feature_dim: self.feature_dim.clone().over(spec.map(|s| s.k)),
             head: self.head.clone().over(spec.map(|s| s.head)).name().into(),
@@ -153,6 +166,7 @@ mod tests {
     fn defaults() -> TrainArgs {
         TrainArgs {
             env: flag(EnvKind::Pr2, false),
+            obs: None,
             policy: flag(PolicyKind::Individual, false),
             feature_dim: flag(4, false),
             head: flag(HeadKind::Linear, false),

@@ -291,3 +291,56 @@ fn describe_counts_parameters_by_component() {
         Some(sum + p["value"].as_u64().expect("value"))
     );
 }
+
+/// Issue 14: `--obs` picks an observation set; the run records it, its actors and eval use it,
+/// `describe` shows it, and a set the task does not offer is refused.
+#[test]
+fn issue_14_observation_sets_are_chosen_recorded_and_checked() {
+    let dir = tmp("obs_broadcast");
+    let d = dir.display().to_string();
+    let out = learner(&[
+        "train",
+        "--obs",
+        "broadcast",
+        "--steps",
+        "2048",
+        "--actors",
+        "1",
+        "--envs-per-actor",
+        "4",
+        "--record",
+        "none",
+        "--run-dir",
+        &d,
+        "--json",
+    ]);
+    assert_ok(&out, "train --obs broadcast");
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).expect("config.toml");
+    assert!(cfg.contains("obs = \"broadcast\""), "{cfg}");
+    let ck = summary(&out).checkpoint.display().to_string();
+    let ev = learner(&["eval", "--checkpoint", &ck, "--episodes", "2", "--json"]);
+    assert_ok(&ev, "eval of a broadcast run");
+    let dims: Vec<u64> = ["nervenet", "broadcast", "jacobian"]
+        .iter()
+        .map(|o| {
+            let out = learner(&["describe", "--env", "pr2", "--obs", o, "--json"]);
+            assert_ok(&out, format_args!("describe --obs {o}"));
+            let j = last_json(&out);
+            assert_eq!(j["obs"], *o);
+            j["obs_dim"].as_u64().expect("obs_dim")
+        })
+        .collect();
+    assert_eq!(dims, [23, 44, 69]);
+    let bad = learner(&[
+        "train",
+        "--env",
+        "centipede",
+        "--obs",
+        "jacobian",
+        "--run-dir",
+        &d,
+    ]);
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{e}");
+    assert!(e.contains("--obs") && e.contains("offers nervenet"), "{e}");
+}

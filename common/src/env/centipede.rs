@@ -1,7 +1,7 @@
 //! Centipede: NerveNet's CentipedeSix walker, rewarded for forward speed of its front torso.
 
 use super::core::{Core, env_common, put};
-use super::{Env, EnvError, EnvKind, ObsLayout, StepOutcome};
+use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
 use crate::rng::{Rng, derive_seed};
 use crate::robot::{JointGraph, NodeType, Pose3, Robot, SimInit, SimSettings};
 use std::sync::Arc;
@@ -208,6 +208,10 @@ impl Env for Centipede {
 
     fn kind(&self) -> EnvKind {
         EnvKind::Centipede
+    }
+
+    fn obs_set(&self) -> ObsSet {
+        ObsSet::NerveNet
     }
 
     fn reset(&mut self, seed: u64) {

@@ -63,11 +63,125 @@ impl EnvKind {
         }
     }
 
-    /// A new env of this kind with default settings (call [`Env::reset`] before stepping).
+    /// A new env of this kind with its default observation set and settings (call
+    /// [`Env::reset`] before stepping).
     pub fn make(self) -> Box<dyn Env> {
+        EnvSpec::from(self).make()
+    }
+
+    /// The observation sets this task offers, its default first.
+    pub fn obs_sets(self) -> &'static [ObsSet] {
         match self {
-            EnvKind::Pr2 => Box::new(Pr2Reach::new(Pr2Config::default())),
+            EnvKind::Pr2 => &[ObsSet::Jacobian, ObsSet::Broadcast, ObsSet::NerveNet],
+            EnvKind::Centipede => &[ObsSet::NerveNet],
+        }
+    }
+
+    /// The default observation set: the one that learns best (pr2: `jacobian`). Runs and
+    /// recordings written before observation sets existed used it.
+    pub fn default_obs(self) -> ObsSet {
+        self.obs_sets()[0]
+    }
+}
+
+/// What each node of a task observes (`--obs`); see [`ObsSet::describe`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ObsSet {
+    /// NerveNet's convention: each joint observes its own joint, the root the task.
+    NerveNet,
+    /// `nervenet`, and every joint also observes the task error (pr2: target − end).
+    Broadcast,
+    /// `broadcast`, and every joint also observes how it moves the end point (pr2: J_u and
+    /// J_u · (target − end)).
+    Jacobian,
+}
+
+impl ObsSet {
+    pub fn name(self) -> &'static str {
+        match self {
+            ObsSet::NerveNet => "nervenet",
+            ObsSet::Broadcast => "broadcast",
+            ObsSet::Jacobian => "jacobian",
+        }
+    }
+
+    /// One paragraph on what the set gives each node of `kind`, and what it means for learning.
+    pub fn describe(self, kind: EnvKind) -> &'static str {
+        match (kind, self) {
+            (EnvKind::Pr2, ObsSet::NerveNet) => {
+                "joints: angle, velocity; root: end point, target, target − end (NerveNet's convention). With T = 4 propagation steps on the 8-node chain the root's information never reaches the wrist joints, so this set is offered but not used in the grids."
+            }
+            (EnvKind::Pr2, ObsSet::Broadcast) => {
+                "joints: angle, velocity, target − end; root: end point, target, target − end. Each joint knows the task error but not how it moves the end point; the paper-faithful setting of the paper-pr2 grid."
+            }
+            (EnvKind::Pr2, ObsSet::Jacobian) => {
+                "joints: angle, velocity, target − end, J_u = axis × (end − anchor) and J_u · (target − end); root: end point, target. The Jacobian-transpose direction handed to each joint; learns best, the default of train."
+            }
+            (EnvKind::Centipede, _) => {
+                "root: torso height, orientation, linear and angular velocity, clipped contact wrench; joints: angle, velocity, clipped contact wrench of the link holding the hinge (NerveNet's OB_MAP for CentipedeSix, node by node)."
+            }
+        }
+    }
+}
+
+impl fmt::Display for ObsSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ObsSet {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nervenet" => Ok(ObsSet::NerveNet),
+            "broadcast" => Ok(ObsSet::Broadcast),
+            "jacobian" => Ok(ObsSet::Jacobian),
+            other => Err(format!(
+                "unknown observation set '{other}' (nervenet, broadcast or jacobian)"
+            )),
+        }
+    }
+}
+
+/// A task and the observation set its nodes get: everything needed to build its envs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EnvSpec {
+    pub kind: EnvKind,
+    pub obs: ObsSet,
+}
+
+impl EnvSpec {
+    /// `kind` with `obs` (its default when `None`); an error names the sets it offers.
+    pub fn new(kind: EnvKind, obs: Option<ObsSet>) -> Result<Self, String> {
+        let obs = obs.unwrap_or(kind.default_obs());
+        if !kind.obs_sets().contains(&obs) {
+            let offered: Vec<&str> = kind.obs_sets().iter().map(|o| o.name()).collect();
+            return Err(format!(
+                "{kind} has no observation set '{obs}' (it offers {})",
+                offered.join(", ")
+            ));
+        }
+        Ok(EnvSpec { kind, obs })
+    }
+
+    /// A new env (call [`Env::reset`] before stepping).
+    pub fn make(self) -> Box<dyn Env> {
+        match self.kind {
+            EnvKind::Pr2 => Box::new(Pr2Reach::new(Pr2Config {
+                obs: self.obs,
+                ..Pr2Config::default()
+            })),
             EnvKind::Centipede => Box::new(Centipede::new(CentipedeConfig::default())),
+        }
+    }
+}
+
+impl From<EnvKind> for EnvSpec {
+    fn from(kind: EnvKind) -> Self {
+        EnvSpec {
+            kind,
+            obs: kind.default_obs(),
         }
     }
 }
@@ -92,6 +206,14 @@ impl FromStr for EnvKind {
 /// A simulated task. Observations are raw (never normalised) and always finite.
 pub trait Env: Send {
     fn kind(&self) -> EnvKind;
+    /// What the nodes observe.
+    fn obs_set(&self) -> ObsSet;
+    fn spec(&self) -> EnvSpec {
+        EnvSpec {
+            kind: self.kind(),
+            obs: self.obs_set(),
+        }
+    }
     fn graph(&self) -> &JointGraph;
     fn layout(&self) -> &ObsLayout;
     /// Lower and upper control bounds, in action order (the MJCF actuator order).

@@ -1,7 +1,7 @@
 //! PR2 reach: the 7-DoF Pusher arm moves its fingertip centre to a reachable target.
 
 use super::core::{Core, env_common, put};
-use super::{Env, EnvError, EnvKind, ObsLayout, StepOutcome};
+use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
 use crate::rng::{Rng, derive_seed};
 use crate::robot::{JointGraph, NodeId, NodeType, Pose3, Robot, Sim, SimInit, SimSettings};
 use std::sync::Arc;
@@ -15,6 +15,8 @@ pub struct Pr2Config {
     pub max_steps: usize,
     /// rapier solver iterations per 0.01 s step (default 1, chosen by the accuracy tests).
     pub solver_iterations: usize,
+    /// What the nodes observe (default `jacobian`, which learns best).
+    pub obs: ObsSet,
 }
 
 impl Default for Pr2Config {
@@ -23,16 +25,20 @@ impl Default for Pr2Config {
             ctrl_cost_weight: 0.0,
             max_steps: 100,
             solver_iterations: 1,
+            obs: ObsSet::Jacobian,
         }
     }
 }
 
-/// The reach task. Root node: end point and target; joint node: angle, velocity, target − end,
-/// and how the end point moves per radian of this joint (axis × (end − anchor)).
+/// The reach task. What the nodes observe depends on the [`ObsSet`] ([`fields`]):
+/// - `nervenet`: root: end point, target, target − end; joint: angle, velocity.
+/// - `broadcast`: as `nervenet`, and each joint also observes target − end.
+/// - `jacobian`: root: end point, target; joint: angle, velocity, target − end, how the end
+///   point moves per radian of this joint (axis × (end − anchor)), and J_u · (target − end).
 ///
-/// The last field is ours, beyond the list: the graph policies share one encoder over
-/// all joints, so without it a joint node cannot tell which way it moves the end point, and
-/// `individual` at small k did not learn (0.59 m final distance after 300k steps).
+/// The jacobian fields are ours, beyond NerveNet's convention: the graph policies share one
+/// encoder over all joints, so without them a joint node cannot tell which way it moves the end
+/// point, and `individual` at small k did not learn (0.59 m final distance after 300k steps).
 pub struct Pr2Reach {
     cfg: Pr2Config,
     core: Core,
@@ -60,16 +66,7 @@ impl Pr2Reach {
         let p = model.sites[site].pos;
         let end_site = (link, [off[0] + p[0], off[1] + p[1], off[2] + p[2]]);
         let layout = ObsLayout::new(&robot.graph, |id| {
-            match robot.graph.nodes()[id.index()].ty {
-                NodeType::Root => vec![("end_pos", 3), ("target_pos", 3)],
-                NodeType::Joint => vec![
-                    ("angle", 1),
-                    ("velocity", 1),
-                    ("end_to_target", 3),
-                    ("end_per_rad", 3),
-                    ("descent", 1),
-                ],
-            }
+            fields(cfg.obs, robot.graph.nodes()[id.index()].ty)
         });
         let settings = SimSettings {
             dt: model.timestep as f32,
@@ -137,9 +134,13 @@ impl Pr2Reach {
             self.target[1] - end[1],
             self.target[2] - end[2],
         ];
+        let obs = self.cfg.obs;
         let mut at = 0;
         put(&mut self.obs, &mut at, &end);
         put(&mut self.obs, &mut at, &self.target);
+        if obs != ObsSet::Jacobian {
+            put(&mut self.obs, &mut at, &to_target);
+        }
         for node in &self.core.robot.graph.nodes()[1..] {
             let h =
                 self.core.robot.actuator_hinge[node.actuator.expect("joint nodes are actuated")];
@@ -148,7 +149,13 @@ impl Pr2Reach {
                 &mut at,
                 &[self.core.sim.q(h), self.core.sim.qdot(h)],
             );
+            if obs == ObsSet::NerveNet {
+                continue;
+            }
             put(&mut self.obs, &mut at, &to_target);
+            if obs == ObsSet::Broadcast {
+                continue;
+            }
             let col = self.core.sim.hinge_point_jacobian(h, end);
             put(&mut self.obs, &mut at, &col);
             // J_u · (target − end): how fast turning this joint at +1 rad/s shrinks
@@ -156,6 +163,27 @@ impl Pr2Reach {
             let descent = col[0] * to_target[0] + col[1] * to_target[1] + col[2] * to_target[2];
             put(&mut self.obs, &mut at, &[descent]);
         }
+        debug_assert_eq!(at, self.obs.len(), "pr2 observation layout");
+    }
+}
+
+/// The fields of a node of type `ty` under observation set `obs`, in the order written.
+fn fields(obs: ObsSet, ty: NodeType) -> Vec<(&'static str, usize)> {
+    let root_task = [("end_pos", 3), ("target_pos", 3)];
+    match (ty, obs) {
+        (NodeType::Root, ObsSet::Jacobian) => root_task.to_vec(),
+        (NodeType::Root, _) => [&root_task[..], &[("end_to_target", 3)]].concat(),
+        (NodeType::Joint, ObsSet::NerveNet) => vec![("angle", 1), ("velocity", 1)],
+        (NodeType::Joint, ObsSet::Broadcast) => {
+            vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)]
+        }
+        (NodeType::Joint, ObsSet::Jacobian) => vec![
+            ("angle", 1),
+            ("velocity", 1),
+            ("end_to_target", 3),
+            ("end_per_rad", 3),
+            ("descent", 1),
+        ],
     }
 }
 
@@ -172,6 +200,10 @@ impl Env for Pr2Reach {
 
     fn kind(&self) -> EnvKind {
         EnvKind::Pr2
+    }
+
+    fn obs_set(&self) -> ObsSet {
+        self.cfg.obs
     }
 
     fn reset(&mut self, seed: u64) {

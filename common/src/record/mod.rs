@@ -84,6 +84,10 @@ pub struct EpisodeInfo {
     /// Sequence number within the file; `/step` messages carry it.
     pub episode: u32,
     pub env_kind: String,
+    /// The env's observation set; absent in recordings made before sets existed, which used
+    /// the task's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs: Option<String>,
     /// Global env index.
     pub env: u32,
     pub seed: u64,
@@ -99,7 +103,7 @@ pub struct EpisodeInfo {
     pub end_ns: u64,
 }
 
-pub const EPISODE_SCHEMA: &str = r#"{"type":"object","properties":{"episode":{"type":"integer"},"env_kind":{"type":"string"},"env":{"type":"integer"},"seed":{"type":"integer"},"actor":{"type":"integer"},"incarnation":{"type":"integer"},"weights_version":{"type":"integer"},"ret":{"type":"number"},"length":{"type":"integer"},"outcome":{"type":"string","enum":["terminated","truncated","diverged"]},"start_ns":{"type":"integer"},"end_ns":{"type":"integer"}}}"#;
+pub const EPISODE_SCHEMA: &str = r#"{"type":"object","properties":{"episode":{"type":"integer"},"env_kind":{"type":"string"},"obs":{"type":"string"},"env":{"type":"integer"},"seed":{"type":"integer"},"actor":{"type":"integer"},"incarnation":{"type":"integer"},"weights_version":{"type":"integer"},"ret":{"type":"number"},"length":{"type":"integer"},"outcome":{"type":"string","enum":["terminated","truncated","diverged"]},"start_ns":{"type":"integer"},"end_ns":{"type":"integer"}}}"#;
 
 /// What the stepping thread hands the writer thread.
 pub(crate) enum Event {

@@ -64,6 +64,7 @@ impl Recorder {
         let files = Files {
             cfg,
             env_kind: env.kind().name().to_string(),
+            obs: env.obs_set().name().to_string(),
             link_names: env.link_names(),
             open: Vec::new(),
             next_seq: 0,
@@ -206,6 +207,7 @@ struct OpenFile {
 struct Files {
     cfg: RecorderConfig,
     env_kind: String,
+    obs: String,
     link_names: Vec<String>,
     open: Vec<OpenFile>,
     next_seq: u32,
@@ -248,6 +250,7 @@ impl Files {
                 let info = EpisodeInfo {
                     episode: f.episodes,
                     env_kind: self.env_kind.clone(),
+                    obs: Some(self.obs.clone()),
                     env,
                     seed,
                     actor: self.cfg.actor,
@@ -394,6 +397,7 @@ impl Files {
         let metadata = BTreeMap::from([
             ("ganglion_version".to_string(), crate::VERSION.to_string()),
             ("env".to_string(), self.env_kind.clone()),
+            ("obs".to_string(), self.obs.clone()),
             ("actor".to_string(), c.actor.to_string()),
             ("incarnation".to_string(), c.incarnation.to_string()),
             ("links".to_string(), self.link_names.join(",")),
