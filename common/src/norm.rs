@@ -97,9 +97,9 @@ impl RunningStats {
 
     /// A frozen f32 normaliser: `clip((x − mean) / max(√(var + VAR_EPS), std_floor), ±clip)`.
     ///
-    /// The floor keeps a near-constant coordinate (a contact force that is almost always 0)
+    /// A floor keeps a near-constant coordinate (a contact force that is almost always 0)
     /// from being multiplied by thousands; NerveNet floors the variance at 1e-2, the same as a
-    /// `std_floor` of 0.1. A floor of 0 leaves only `VAR_EPS`.
+    /// `std_floor` of 0.1. A floor of 0 leaves only `VAR_EPS` (the learner's default).
     pub fn normaliser(&self, clip: f32, std_floor: f64) -> Normaliser {
         Normaliser {
             mean: self.mean.iter().map(|m| *m as f32).collect(),

@@ -40,8 +40,9 @@ pub struct PpoConfig {
     pub norm_obs: bool,
     /// Clip normalised observations to ±this (default 10; (0, 1000] or `"off"`).
     pub obs_clip: Limit,
-    /// Smallest standard deviation an observation coordinate is divided by (default 0.1,
-    /// NerveNet's variance floor of 1e-2; [0, 1], where 0 divides by √(var + 1e-8) alone).
+    /// Smallest standard deviation an observation coordinate is divided by (default 0: none,
+    /// √(var + 1e-8) alone; [0, 1]). NerveNet floors the variance at 1e-2, a floor of 0.1;
+    /// on centipede that learned worse (README, Training), so it is not the default.
     pub obs_std_floor: f64,
     /// Adam's ε (default 1e-5; [1e-12, 0.01]: it is applied in f32, where a smaller value
     /// rounds to 0 and a zero gradient would give 0/0).
@@ -98,7 +99,7 @@ impl Default for PpoConfig {
             norm_adv: true,
             norm_obs: true,
             obs_clip: Limit::At(10.0),
-            obs_std_floor: 0.1,
+            obs_std_floor: 0.0,
             adam_eps: 1e-5,
             scale_rewards: true,
             checkpoint_every: 50,

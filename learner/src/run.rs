@@ -32,14 +32,6 @@ impl RunFile {
     pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
         let mut f: RunFile =
             toml::from_str(text).map_err(|e| anyhow::anyhow!(toml_error(label, text, &e)))?;
-        // A run's config.toml lists every PPO key. One without `obs_std_floor` was written
-        // before the floor existed, and trained (and must be evaluated) without one.
-        let ppo_keys = toml::from_str::<toml::Table>(text)
-            .ok()
-            .and_then(|t| t.get("ppo").and_then(|p| p.as_table()).cloned());
-        if ppo_keys.is_some_and(|p| !p.contains_key("obs_std_floor")) {
-            f.ppo.obs_std_floor = 0.0;
-        }
         f.check_derived()
             .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
         Ok(f)
@@ -224,7 +216,10 @@ mod tests {
     fn a_run_written_before_the_std_floor_keeps_none() {
         let f = RunFile {
             run: section(),
-            ppo: PpoConfig::default(),
+            ppo: PpoConfig {
+                obs_std_floor: 0.1,
+                ..PpoConfig::default()
+            },
         };
         let text = f.to_toml();
         assert_eq!(
