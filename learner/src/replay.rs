@@ -29,7 +29,7 @@ pub struct ReplayArgs {
     /// and pose bit for bit; exits non-zero on any mismatch.
     #[arg(long)]
     pub verify: bool,
-    /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
+    /// Write the complete episodes of a truncated or damaged FILE into a clean, indexed OUT.
     #[arg(long, value_name = "OUT")]
     pub repair: Option<PathBuf>,
 }
@@ -82,6 +82,15 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
             s.lost_bytes
         );
     }
+    for s in &scans {
+        if let Some(report) = s.damage_report() {
+            eprintln!(
+                "warning: {}: {report}; {} episodes recovered; `replay --repair OUT` writes them to a clean file",
+                s.path.display(),
+                s.episodes.len()
+            );
+        }
+    }
     let episodes: Vec<&EpisodeRecord> = scans.iter().flat_map(|s| &s.episodes).collect();
     if let Some(n) = a.episode {
         let e = episodes.get(n).with_context(|| {
@@ -106,7 +115,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         return print_episode(e, a.json);
     }
     if a.verify {
-        return verify(&episodes, a.json);
+        return verify(&scans, &episodes, a.json);
     }
     summary(&scans, &episodes, &a)
 }
@@ -155,6 +164,9 @@ fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> a
         "incomplete_episodes": scans.iter().map(|s| s.incomplete_episodes).sum::<usize>(),
         "lost_bytes": scans.iter().map(|s| s.lost_bytes).sum::<u64>(),
         "truncated_files": scans.iter().filter(|s| s.truncated).count(),
+        "damaged_files": scans.iter().filter(|s| !s.damage.is_empty()).count(),
+        "episodes_lost": scans.iter().map(FileScan::episodes_lost).sum::<usize>(),
+        "damage": damage_json(scans),
         "versions": versions,
     });
     if a.json {
@@ -184,6 +196,28 @@ fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> a
         }
     }
     Ok(())
+}
+
+/// Every damaged stretch of `scans`: file, offset, chunk and the episodes lost in it.
+fn damage_json(scans: &[FileScan]) -> Vec<serde_json::Value> {
+    scans
+        .iter()
+        .flat_map(|s| {
+            s.damage.iter().map(|d| {
+                json!({
+                    "file": s.path.display().to_string(),
+                    "offset": d.at,
+                    "bytes": d.bytes,
+                    "chunk": (d.chunks > 0).then_some(d.first_chunk),
+                    "chunks_lost": d.chunks,
+                    "chunks": s.chunks,
+                    "in_summary": d.in_summary,
+                    "why": d.why,
+                    "episodes_lost": d.lost,
+                })
+            })
+        })
+        .collect()
 }
 
 fn print_episode(e: &EpisodeRecord, as_json: bool) -> anyhow::Result<()> {
@@ -225,8 +259,8 @@ fn print_episode(e: &EpisodeRecord, as_json: bool) -> anyhow::Result<()> {
 }
 
 /// Re-simulates each episode from its seed and actions; every observation and pose must match
-/// bit for bit.
-fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
+/// bit for bit, and no file may be damaged.
+fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     let mut mismatches = Vec::new();
     let mut poses = Vec::new();
     for (n, e) in episodes.iter().enumerate() {
@@ -255,7 +289,7 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     if as_json {
         println!(
             "{}",
-            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches})
+            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches, "damage": damage_json(scans)})
         );
     } else {
         for m in &mismatches {
@@ -287,6 +321,15 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
         mismatches.len(),
         episodes.len()
     );
+    if let Some(s) = scans.iter().find(|s| !s.damage.is_empty()) {
+        let damaged = scans.iter().filter(|s| !s.damage.is_empty()).count();
+        anyhow::bail!(
+            "{}: {} (the {} episodes read verify, but {damaged} file(s) are damaged)",
+            s.path.display(),
+            s.damage_report().unwrap_or_default(),
+            episodes.len()
+        );
+    }
     Ok(())
 }
 

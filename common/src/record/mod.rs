@@ -14,11 +14,15 @@
 //! Time is simulated time: the file's clock advances one env step per group step and runs on
 //! across episodes and iterations, so log times are monotonic within a file.
 
+mod damage;
+mod layout;
+mod parse;
 mod read;
 mod scene;
 mod step;
 mod writer;
 
+pub use damage::{Damage, LostEpisode};
 pub use read::{EpisodeRecord, FileScan, ReadError, repair, scan};
 pub use step::Step;
 pub use writer::{RecordError, Recorder, RecorderConfig};
