@@ -61,11 +61,24 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     if let Some(out) = &a.repair {
         anyhow::ensure!(!a.path.is_dir(), "--repair takes one file, not a folder");
         let s = record::repair(&a.path, out)?;
+        let mut left_out = Vec::new();
+        if s.incomplete_episodes > 0 {
+            left_out.push(format!(
+                "{} episode(s) in flight when the writer stopped",
+                s.incomplete_episodes
+            ));
+        }
+        left_out.extend(s.damage_report());
         println!(
-            "{}: {} complete episodes written to {}",
+            "{}: {} complete episodes written to {}{}",
             a.path.display(),
             s.episodes.len(),
-            out.display()
+            out.display(),
+            if left_out.is_empty() {
+                String::new()
+            } else {
+                format!("; left out: {}", left_out.join("; "))
+            }
         );
         return Ok(());
     }
@@ -73,24 +86,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         .iter()
         .map(|f| record::scan(f))
         .collect::<Result<_, _>>()?;
-    for s in scans.iter().filter(|s| s.truncated) {
-        eprintln!(
-            "warning: {} is truncated (its writer died): {} incomplete episode(s) with {} steps and {} bytes lost; read up to its last complete episode (`replay --repair OUT` writes a clean copy)",
-            s.path.display(),
-            s.incomplete_episodes,
-            s.incomplete_steps,
-            s.lost_bytes
-        );
-    }
-    for s in &scans {
-        if let Some(report) = s.damage_report() {
-            eprintln!(
-                "warning: {}: {report}; {} episodes recovered; `replay --repair OUT` writes them to a clean file",
-                s.path.display(),
-                s.episodes.len()
-            );
-        }
-    }
+    warn(&scans);
     let episodes: Vec<&EpisodeRecord> = scans.iter().flat_map(|s| &s.episodes).collect();
     if let Some(n) = a.episode {
         let e = episodes.get(n).with_context(|| {
@@ -118,6 +114,28 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         return verify(&scans, &episodes, a.json);
     }
     summary(&scans, &episodes, &a)
+}
+
+/// One warning line per truncated or damaged file: what was lost, and what was read.
+fn warn(scans: &[FileScan]) {
+    for s in scans.iter().filter(|s| s.truncated) {
+        eprintln!(
+            "warning: {} is truncated (its writer died): {} incomplete episode(s) with {} steps and {} bytes lost; read up to its last complete episode (`replay --repair OUT` writes a clean copy)",
+            s.path.display(),
+            s.incomplete_episodes,
+            s.incomplete_steps,
+            s.lost_bytes
+        );
+    }
+    for s in scans {
+        if let Some(report) = s.damage_report() {
+            eprintln!(
+                "warning: {}: {report}; {} episodes recovered; `replay --repair OUT` writes them to a clean file",
+                s.path.display(),
+                s.episodes.len()
+            );
+        }
+    }
 }
 
 fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> anyhow::Result<()> {

@@ -337,3 +337,144 @@ fn bad_files_are_one_line_errors() {
     assert_eq!(out.status.code(), Some(2));
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
+
+/// A chunk of an undamaged file: where it and its compressed records are, and the episodes
+/// (by sequence number) with a `/step`, `/tf` or `/episode` message in it, read through the
+/// `mcap` crate's summary and chunk reader.
+struct ChunkAt {
+    at: usize,
+    records_at: usize,
+    records_len: usize,
+    episodes: std::collections::BTreeSet<u64>,
+}
+
+fn chunk_episodes(bytes: &[u8]) -> Vec<ChunkAt> {
+    use ganglion_common::record::Step;
+    let summary = mcap::Summary::read(bytes)
+        .expect("summary")
+        .expect("a finished file");
+    let mut step_of = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(bytes).expect("stream") {
+        let m = m.expect("message");
+        if m.channel.topic == "/step" {
+            let s = Step::decode(&m.data).expect("step");
+            step_of.insert((s.env, m.log_time), s.episode as u64);
+        }
+    }
+    let mut out = Vec::new();
+    for idx in &summary.chunk_indexes {
+        let mut episodes = std::collections::BTreeSet::new();
+        for m in summary.stream_chunk(bytes, idx).expect("chunk") {
+            let m = m.expect("message");
+            let seq = match m.channel.topic.as_str() {
+                "/step" => Step::decode(&m.data).expect("step").episode as u64,
+                "/tf" => step_of[&(m.sequence, m.log_time)],
+                "/episode" => {
+                    let e: serde_json::Value = serde_json::from_slice(&m.data).expect("json");
+                    e["episode"].as_u64().expect("episode")
+                }
+                _ => continue,
+            };
+            episodes.insert(seq);
+        }
+        let at = idx.chunk_start_offset as usize;
+        out.push(ChunkAt {
+            at,
+            records_at: at + 9 + 28 + 4 + idx.compression.len() + 8,
+            records_len: idx.compressed_size as usize,
+            episodes,
+        });
+    }
+    out
+}
+
+#[test]
+fn a_damaged_middle_loses_only_its_chunk_and_says_so() {
+    let p = IoxPrefix::new("rec_damage");
+    let dir = tmp("rec_damage");
+    train(
+        &p,
+        &dir,
+        "pr2",
+        &["--steps", "8192", "--actors", "0", "--envs", "4"],
+    );
+    let file = &mcaps(&dir.join("episodes"))[0];
+    let bytes = std::fs::read(file).expect("recording");
+    let clean = last_json(&replay(&[&file.display().to_string(), "--json"]));
+    let n_clean = clean["episodes"].as_u64().expect("episodes");
+    let chunks = chunk_episodes(&bytes);
+    assert!(chunks.len() >= 20, "{} chunks", chunks.len());
+    let near = |frac: f64| {
+        (0..chunks.len())
+            .min_by_key(|k| (chunks[*k].records_at as f64 - frac * bytes.len() as f64).abs() as u64)
+            .expect("chunks")
+    };
+    // As the reliability check does: 64 bytes inserted into the chunk nearest 30 % of the
+    // file, one bit flipped in the one nearest 50 %, each in the middle of its records.
+    let (ki, kf) = (near(0.3), near(0.5));
+    let mid = |k: usize| chunks[k].records_at + chunks[k].records_len / 2;
+    let mut inserted = bytes.clone();
+    inserted.splice(mid(ki)..mid(ki), 7u8..71);
+    let mut flipped = bytes.clone();
+    flipped[mid(kf)] ^= 0x10;
+    for (name, damaged, k) in [("inserted", inserted, ki), ("flipped", flipped, kf)] {
+        let path = dir.join(format!("{name}.mcap"));
+        std::fs::write(&path, &damaged).expect("write");
+        let f = path.display().to_string();
+        let out = replay(&[&f, "--json"]);
+        assert_ok(&out, format_args!("replay of the {name} file"));
+        let err = String::from_utf8_lossy(&out.stderr);
+        let c = &chunks[k];
+        let place = format!(
+            "{f}: damaged at byte {} (chunk {} of {}",
+            c.at,
+            k + 1,
+            chunks.len()
+        );
+        assert!(err.contains(&place), "{name}: {err}");
+        assert!(
+            err.contains("episodes recovered") && err.contains("--repair"),
+            "{err}"
+        );
+        assert!(
+            !err.contains("writer died"),
+            "{name}: a finished file: {err}"
+        );
+        let j = last_json(&out);
+        assert_eq!(j["truncated_files"], 0);
+        let lost: std::collections::BTreeSet<u64> = j["damage"][0]["episodes_lost"]
+            .as_array()
+            .expect("episodes_lost")
+            .iter()
+            .map(|e| e["episode"].as_u64().expect("seq"))
+            .collect();
+        assert_eq!(lost, c.episodes, "{name}: {j}");
+        assert_eq!(j["damage"][0]["offset"], c.at);
+        assert_eq!(j["damage"][0]["chunk"], k + 1);
+        // Every episode the undamaged file holds is read, but those with a message there.
+        let n = j["episodes"].as_u64().expect("episodes");
+        assert_eq!(n + lost.len() as u64, n_clean, "{name}: {j}");
+        assert!(n * 10 >= n_clean * 6, "{name}: {n} of {n_clean}");
+
+        let v = replay(&[&f, "--verify"]);
+        assert_eq!(
+            v.status.code(),
+            Some(2),
+            "{name}: --verify passed a damaged file"
+        );
+        let verr = String::from_utf8_lossy(&v.stderr);
+        assert!(
+            verr.lines().last().is_some_and(|l| l.contains(&place)),
+            "{verr}"
+        );
+        assert!(String::from_utf8_lossy(&v.stdout).contains("0 mismatching"));
+
+        let repaired = dir.join(format!("{name}-repaired.mcap"));
+        let r = replay(&[&f, "--repair", &repaired.display().to_string()]);
+        assert_ok(&r, format_args!("replay --repair of the {name} file"));
+        let clean = replay(&[&repaired.display().to_string(), "--verify", "--json"]);
+        assert_ok(&clean, "replay --verify of the repaired file");
+        assert!(!String::from_utf8_lossy(&clean.stderr).contains("warning"));
+        assert_eq!(last_json(&clean)["episodes"], n);
+    }
+}

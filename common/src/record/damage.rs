@@ -49,6 +49,20 @@ impl std::fmt::Display for LostEpisode {
 }
 
 impl Damage {
+    /// Damage only a CRC over a whole section tells of: no place, no messages lost.
+    pub(super) fn unlocated(why: &str, in_summary: bool) -> Damage {
+        Damage {
+            at: None,
+            bytes: 0,
+            why: why.into(),
+            first_chunk: 0,
+            chunks: 0,
+            in_summary,
+            window: None,
+            lost: Vec::new(),
+        }
+    }
+
     /// Where it is and why, e.g. `byte 123456 (chunk 7 of 40: chunk: CRC mismatch)`.
     pub fn place(&self, total_chunks: usize) -> String {
         let Some(at) = self.at else {
@@ -105,70 +119,10 @@ pub(super) enum Fate {
 /// and fills each stretch's `lost` list, also with sequence numbers no readable message
 /// carries whose episodes could lie wholly in a stretch.
 pub(super) fn judge(seen: &BTreeMap<u32, Seen>, damage: &mut [Damage]) -> BTreeMap<u32, Fate> {
-    let t_last = seen.values().filter_map(|s| s.steps.map(|t| t.1)).max();
-    let windows: Vec<Option<(u64, u64)>> = damage.iter().map(|d| d.window).collect();
-    let meets = |span: (u64, u64)| {
-        windows
-            .iter()
-            .position(|w| w.is_some_and(|w| w.0 <= span.1 && span.0 <= w.1))
-    };
-    // Damage after the last step read could hold the later steps of any episode in flight.
-    let past_end = windows
-        .iter()
-        .any(|w| w.is_some_and(|w| t_last.is_none_or(|t| w.1 > t)));
-    // Per env, the start and end times of its episodes, each sorted.
-    let mut times: BTreeMap<u32, (Vec<u64>, Vec<u64>)> = BTreeMap::new();
-    for s in seen.values() {
-        let t = times.entry(s.env).or_default();
-        t.0.push(s.start());
-        t.1.push(s.end());
-    }
-    for t in times.values_mut() {
-        t.0.sort_unstable();
-        t.1.sort_unstable();
-    }
-    // When env `env` began its next episode after `t`: an episode seen until `t` ended by then.
-    let next_start = |env: u32, t: u64| {
-        let v = &times[&env].0;
-        v.get(v.partition_point(|s| *s <= t))
-            .copied()
-            .unwrap_or(u64::MAX)
-    };
-    // When env `env` ended its episode before `t`: an episode seen from `t` began after.
-    let prev_end = |env: u32, t: u64| {
-        let v = &times[&env].1;
-        v[..v.partition_point(|e| *e < t)]
-            .last()
-            .copied()
-            .unwrap_or(0)
-    };
+    let j = Judge::new(seen, damage);
     let mut fates = BTreeMap::new();
     for (&seq, s) in seen {
-        let unended = s.info_span.is_none() && s.contiguous;
-        // Where its missing messages can be.
-        let span = match (s.info_span, s.steps) {
-            (Some(span), _) => span,
-            (None, Some((first, last))) => {
-                let from = if s.contiguous {
-                    last
-                } else {
-                    prev_end(s.env, first)
-                };
-                (from, next_start(s.env, last))
-            }
-            (None, None) => (s.start(), s.start()),
-        };
-        let fate = if s.complete {
-            Fate::Recovered
-        } else if unended && s.steps.map(|t| t.1) == t_last && !past_end {
-            Fate::InFlight
-        } else if let Some(i) = meets(span) {
-            Fate::Lost(i)
-        } else if unended {
-            Fate::InFlight
-        } else {
-            Fate::Unexplained
-        };
+        let fate = j.fate(s);
         if let Fate::Lost(i) = fate {
             damage[i].lost.push(LostEpisode {
                 env: Some(s.env),
@@ -186,7 +140,7 @@ pub(super) fn judge(seen: &BTreeMap<u32, Seen>, damage: &mut [Damage]) -> BTreeM
             .range(seq..)
             .next()
             .map_or(u64::MAX, |(_, s)| s.start());
-        if let Some(i) = meets((lo, hi)) {
+        if let Some(i) = j.meets((lo, hi)) {
             damage[i].lost.push(LostEpisode {
                 env: None,
                 episode: seq,
@@ -197,4 +151,94 @@ pub(super) fn judge(seen: &BTreeMap<u32, Seen>, damage: &mut [Damage]) -> BTreeM
         d.lost.sort_by_key(|l| l.episode);
     }
     fates
+}
+
+/// What the judgement of one episode needs of the whole file.
+struct Judge {
+    windows: Vec<Option<(u64, u64)>>,
+    /// The last step time read.
+    t_last: Option<u64>,
+    /// Whether damage after the last step read could hold the later steps of any episode in
+    /// flight.
+    past_end: bool,
+    /// Per env, the start and the end times of its episodes, each sorted.
+    times: BTreeMap<u32, (Vec<u64>, Vec<u64>)>,
+}
+
+impl Judge {
+    fn new(seen: &BTreeMap<u32, Seen>, damage: &[Damage]) -> Judge {
+        let t_last = seen.values().filter_map(|s| s.steps.map(|t| t.1)).max();
+        let windows: Vec<Option<(u64, u64)>> = damage.iter().map(|d| d.window).collect();
+        let past_end = windows
+            .iter()
+            .any(|w| w.is_some_and(|w| t_last.is_none_or(|t| w.1 > t)));
+        let mut times: BTreeMap<u32, (Vec<u64>, Vec<u64>)> = BTreeMap::new();
+        for s in seen.values() {
+            let t = times.entry(s.env).or_default();
+            t.0.push(s.start());
+            t.1.push(s.end());
+        }
+        for t in times.values_mut() {
+            t.0.sort_unstable();
+            t.1.sort_unstable();
+        }
+        Judge {
+            windows,
+            t_last,
+            past_end,
+            times,
+        }
+    }
+
+    /// The first damaged stretch whose window meets `span`.
+    fn meets(&self, span: (u64, u64)) -> Option<usize> {
+        self.windows
+            .iter()
+            .position(|w| w.is_some_and(|w| w.0 <= span.1 && span.0 <= w.1))
+    }
+
+    /// When env `env` began its next episode after `t`: an episode seen until `t` ended by then.
+    fn next_start(&self, env: u32, t: u64) -> u64 {
+        let v = &self.times[&env].0;
+        v.get(v.partition_point(|s| *s <= t))
+            .copied()
+            .unwrap_or(u64::MAX)
+    }
+
+    /// When env `env` ended its episode before `t`: an episode seen from `t` began after.
+    fn prev_end(&self, env: u32, t: u64) -> u64 {
+        let v = &self.times[&env].1;
+        v[..v.partition_point(|e| *e < t)]
+            .last()
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// The log times the missing messages of `s` can have.
+    fn missing_span(&self, s: &Seen) -> (u64, u64) {
+        match (s.info_span, s.steps) {
+            (Some(span), _) => span,
+            // Steps t = 0.. all there: what is missing came after the last.
+            (None, Some((_, last))) if s.contiguous => (last, self.next_start(s.env, last)),
+            (None, Some((first, last))) => {
+                (self.prev_end(s.env, first), self.next_start(s.env, last))
+            }
+            (None, None) => (s.start(), s.start()),
+        }
+    }
+
+    fn fate(&self, s: &Seen) -> Fate {
+        let unended = s.info_span.is_none() && s.contiguous;
+        if s.complete {
+            Fate::Recovered
+        } else if unended && s.steps.map(|t| t.1) == self.t_last && !self.past_end {
+            Fate::InFlight
+        } else if let Some(i) = self.meets(self.missing_span(s)) {
+            Fate::Lost(i)
+        } else if unended {
+            Fate::InFlight
+        } else {
+            Fate::Unexplained
+        }
+    }
 }

@@ -99,6 +99,15 @@ impl Layout {
     }
 }
 
+/// A damaged stretch as the walk finds it.
+struct Found {
+    damage: Damage,
+    /// Readable spans before it.
+    spans_before: usize,
+    /// Its first record's chunk header times, if that was a chunk.
+    header_time: Option<(u64, u64)>,
+}
+
 struct Walker<'a> {
     bytes: &'a [u8],
     /// Where the footer starts, if the file ends with one and the closing magic.
@@ -111,8 +120,7 @@ struct Walker<'a> {
     summary_defs: Vec<Def>,
     metadata: Option<BTreeMap<String, String>>,
     spans: Vec<Span>,
-    /// Each damaged stretch with the number of spans before it and its chunk header's times.
-    damage: Vec<(Damage, usize, Option<(u64, u64)>)>,
+    damage: Vec<Found>,
     tail: Option<u64>,
     chunks: usize,
 }
@@ -197,7 +205,11 @@ impl Walker<'_> {
             lost: Vec::new(),
         };
         self.chunks += chunks;
-        self.damage.push((d, self.spans.len(), header_time));
+        self.damage.push(Found {
+            damage: d,
+            spans_before: self.spans.len(),
+            header_time,
+        });
         Some(next)
     }
 
@@ -212,31 +224,22 @@ impl Walker<'_> {
                 .try_into()
                 .expect("4 bytes"),
         );
-        let damaged_before = self.damage.iter().any(|(d, ..)| d.in_summary);
+        let damaged_before = self.damage.iter().any(|f| f.damage.in_summary);
         if crc != 0
             && !damaged_before
             && crc32fast::hash(&self.bytes[summary_start..footer_at + 25]) != crc
         {
-            self.damage.push((
-                Damage {
-                    at: None,
-                    bytes: 0,
-                    why: "the summary section's CRC does not match".into(),
-                    first_chunk: self.chunks + 1,
-                    chunks: 0,
-                    in_summary: true,
-                    window: None,
-                    lost: Vec::new(),
-                },
-                self.spans.len(),
-                None,
-            ));
+            self.damage.push(Found {
+                damage: Damage::unlocated("the summary section's CRC does not match", true),
+                spans_before: self.spans.len(),
+                header_time: None,
+            });
         }
     }
 
     fn finish(mut self) -> Result<Layout, String> {
         self.check_data_section();
-        if !self.damage.iter().any(|(d, ..)| d.in_summary) {
+        if !self.damage.iter().any(|f| f.damage.in_summary) {
             self.defs.append(&mut self.summary_defs);
         }
         let channels = resolve(self.defs)?;
@@ -244,9 +247,10 @@ impl Walker<'_> {
         let damage = self
             .damage
             .into_iter()
-            .map(|(mut d, before, header_time)| {
+            .map(|f| {
+                let mut d = f.damage;
                 if !d.in_summary && d.at.is_some() {
-                    d.window = Some(window(&spans, before, header_time, d.chunks));
+                    d.window = Some(window(&spans, f.spans_before, f.header_time, d.chunks));
                 }
                 d
             })
@@ -267,21 +271,18 @@ impl Walker<'_> {
         let Some((at, crc)) = self.data_end else {
             return;
         };
-        let located = self.damage.iter().any(|(d, ..)| !d.in_summary);
+        let located = self.damage.iter().any(|f| !f.damage.in_summary);
         if crc != 0 && !located && crc32fast::hash(&self.bytes[..at]) != crc {
-            let d = Damage {
-                at: None,
-                bytes: 0,
-                why: "the data section's CRC does not match, outside the chunks' contents (a \
-                      chunk header, an index or the metadata)"
-                    .into(),
-                first_chunk: 0,
-                chunks: 0,
-                in_summary: false,
-                window: None,
-                lost: Vec::new(),
-            };
-            self.damage.insert(0, (d, 0, None));
+            let why = "the data section's CRC does not match, outside the chunks' contents (a \
+                       chunk header, an index or the metadata)";
+            self.damage.insert(
+                0,
+                Found {
+                    damage: Damage::unlocated(why, false),
+                    spans_before: 0,
+                    header_time: None,
+                },
+            );
         }
     }
 }

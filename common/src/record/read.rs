@@ -279,7 +279,8 @@ impl Collected {
 
 /// Writes exactly the complete episodes of `path` (with its metadata) into a new, finished and
 /// indexed file `out`: episodes in flight when the writer stopped, and episodes lost to
-/// damage, are left out.
+/// damage, are left out. Returns the scan of `path`, once the copy reads back clean with the
+/// same episodes.
 pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
     let bytes = read_bytes(path)?;
     let scan = scan_layout(path, &bytes, open(path, &bytes)?)?;
@@ -314,7 +315,8 @@ pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
             None => ReadError::Malformed(path.to_path_buf(), m),
         })?;
     w.finish().map_err(|e| io(e.to_string()))?;
-    scan_checked(out, scan.episodes.len())
+    scan_checked(out, scan.episodes.len())?;
+    Ok(scan)
 }
 
 /// The messages of the complete episodes of a scan: by (env, log time) per topic.
@@ -351,7 +353,7 @@ impl Keep {
     }
 }
 
-fn scan_checked(path: &Path, episodes: usize) -> Result<FileScan, ReadError> {
+fn scan_checked(path: &Path, episodes: usize) -> Result<(), ReadError> {
     let s = scan(path)?;
     if s.truncated
         || s.incomplete_episodes > 0
@@ -363,5 +365,5 @@ fn scan_checked(path: &Path, episodes: usize) -> Result<FileScan, ReadError> {
             "the repaired copy is not clean".into(),
         ));
     }
-    Ok(s)
+    Ok(())
 }
