@@ -21,13 +21,17 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A finished recording of 4 pr2 envs over 3 iterations of 256 steps (7 rounds of 100-step
-/// episodes, the last in flight when the recorder finishes), made once per test process.
-fn recording() -> &'static Path {
-    static FILE: OnceLock<PathBuf> = OnceLock::new();
-    FILE.get_or_init(|| {
-        let dir = tmp("source");
-        let kind = EnvKind::Pr2;
+/// A finished recording of 4 envs over 3 iterations of 256 steps (pr2: 7 rounds of 100-step
+/// episodes, the last in flight when the recorder finishes; centipede: short episodes, many
+/// wholly inside one chunk), made once per kind and test process.
+fn recording_of(kind: EnvKind) -> &'static Path {
+    static FILES: [OnceLock<PathBuf>; 2] = [OnceLock::new(), OnceLock::new()];
+    let i = EnvKind::ALL
+        .iter()
+        .position(|k| *k == kind)
+        .expect("a kind");
+    FILES[i].get_or_init(|| {
+        let dir = tmp(&format!("source-{kind}"));
         let env = kind.make();
         let spec = PolicySpec {
             kind: PolicyKind::Mlp,
@@ -55,6 +59,10 @@ fn recording() -> &'static Path {
         groups[0].finish_recording().expect("recording finishes");
         dir.join("actor-0-0-0000.mcap")
     })
+}
+
+fn recording() -> &'static Path {
+    recording_of(EnvKind::Pr2)
 }
 
 /// One chunk of the undamaged file: where it and its compressed records are, and the
@@ -168,8 +176,8 @@ fn same_episodes(clean: &FileScan, s: &FileScan) {
 
 /// The damaged copy names one stretch at chunk `k` and loses exactly the episodes with a message
 /// in it.
-fn check(name: &str, how: Harm, k: usize) {
-    let src = recording();
+fn check(kind: EnvKind, name: &str, how: Harm, k: usize) {
+    let src = recording_of(kind);
     let bytes = std::fs::read(src).expect("recording");
     let clean = record::scan(src).expect("clean scan");
     assert!(clean.damage.is_empty() && !clean.truncated);
@@ -178,7 +186,7 @@ fn check(name: &str, how: Harm, k: usize) {
     let path = write(name, &harm(&bytes, c, how));
     let s = record::scan(&path).unwrap_or_else(|e| panic!("{how:?} chunk {k}: {e}"));
     let what = format!(
-        "{how:?} in chunk {} of {}: {:?}",
+        "{kind}: {how:?} in chunk {} of {}: {:?}",
         k + 1,
         all.len(),
         s.damage
@@ -195,8 +203,12 @@ fn check(name: &str, how: Harm, k: usize) {
     // Episodes in flight at the end are never complete; the rest are read unless in the chunk.
     let expected: BTreeSet<u32> = seqs(&clean).difference(&c.episodes).copied().collect();
     assert_eq!(seqs(&s), expected, "{what}");
-    // Named: those, and those in flight at the end that lost a message there too.
-    assert_eq!(lost(&s), c.episodes, "{what}");
+    // Named: every complete one with a message there; of those in flight at the end, the
+    // ones with a message read (one wholly inside a lost last chunk leaves no trace).
+    let complete_hit: BTreeSet<u32> = c.episodes.intersection(&seqs(&clean)).copied().collect();
+    let named = lost(&s);
+    assert!(named.is_superset(&complete_hit), "{what}");
+    assert!(named.is_subset(&c.episodes), "{what}");
     same_episodes(&clean, &s);
     let report = s.damage_report().expect("a report");
     assert!(
@@ -207,11 +219,15 @@ fn check(name: &str, how: Harm, k: usize) {
 
 #[test]
 fn a_damaged_chunk_loses_exactly_the_episodes_with_a_message_in_it() {
-    let n = chunks(&std::fs::read(recording()).expect("recording")).len();
-    assert!(n >= 20, "only {n} chunks");
-    for k in 0..n {
-        check("each_chunk_flip", Harm::Flip, k);
-        check("each_chunk_insert", Harm::Insert, k);
+    for kind in EnvKind::ALL {
+        let n = chunks(&std::fs::read(recording_of(kind)).expect("recording")).len();
+        assert!(n >= 20, "{kind}: only {n} chunks");
+        // Centipede's files have many more (small) chunks: every third, and the last ones.
+        let step = if kind == EnvKind::Pr2 { 1 } else { 3 };
+        for k in (0..n).filter(|k| k % step == 0 || *k + 3 >= n) {
+            check(kind, "each_chunk_flip", Harm::Flip, k);
+            check(kind, "each_chunk_insert", Harm::Insert, k);
+        }
     }
 }
 
@@ -219,8 +235,8 @@ fn a_damaged_chunk_loses_exactly_the_episodes_with_a_message_in_it() {
 fn removed_bytes_and_a_broken_length_lose_only_their_chunk() {
     let n = chunks(&std::fs::read(recording()).expect("recording")).len();
     for k in [0, 1, n * 3 / 10, n / 2, n - 2, n - 1] {
-        check("remove", Harm::Remove, k);
-        check("length", Harm::Length, k);
+        check(EnvKind::Pr2, "remove", Harm::Remove, k);
+        check(EnvKind::Pr2, "length", Harm::Length, k);
     }
 }
 
@@ -332,6 +348,17 @@ fn damage_outside_the_chunks_contents_costs_nothing_but_is_reported() {
     assert!(s.damage[0].why.contains("data section"), "{:?}", s.damage);
     assert_eq!(seqs(&s), seqs(&clean));
     assert_eq!(s.episodes_lost(), 0);
+    // Bytes after the closing magic: still a finished file, with a tail of junk.
+    let mut b = bytes.clone();
+    b.extend_from_slice(b"junk after the end");
+    let s = record::scan(&write("appended", &b)).expect("scan");
+    assert!(!s.truncated);
+    assert_eq!(s.damage.len(), 1, "{:?}", s.damage);
+    assert_eq!(
+        (s.damage[0].at, s.damage[0].bytes),
+        (Some(bytes.len() as u64), 18)
+    );
+    assert_eq!(seqs(&s), seqs(&clean));
     // The middle of the summary section: the indexes there are not needed.
     let (start, footer) = summary_bounds(&bytes);
     for at in [start + 1, (start + footer) / 2, footer - 3] {
@@ -407,4 +434,53 @@ fn a_file_whose_definitions_or_metadata_are_lost_is_refused_in_one_line() {
     );
     assert!(e.contains(&format!("byte {meta_at}")), "{e}");
     assert_eq!(e.lines().count(), 1, "{e}");
+}
+
+#[test]
+fn damage_anywhere_never_panics_and_every_episode_read_is_intact() {
+    let bytes = std::fs::read(recording()).expect("recording");
+    let clean = record::scan(recording()).expect("clean");
+    let mut rng = ganglion_common::rng::Rng::new(12);
+    let dir = tmp("anywhere");
+    let (mut read, mut refused) = (0, 0);
+    for n in 0..300 {
+        let at = (rng.next_u64() % bytes.len() as u64) as usize;
+        let mut b = bytes.clone();
+        match n % 3 {
+            0 => b[at] ^= 1 << (rng.next_u64() % 8),
+            1 => {
+                let junk: Vec<u8> = (0..1 + rng.next_u64() % 100)
+                    .map(|_| rng.next_u64() as u8)
+                    .collect();
+                b.splice(at..at, junk);
+            }
+            _ => {
+                b.drain(at..(at + 1 + (rng.next_u64() % 100) as usize).min(bytes.len()));
+            }
+        }
+        let p = dir.join("damaged.mcap");
+        std::fs::write(&p, &b).expect("write");
+        match record::scan(&p) {
+            Ok(s) => {
+                read += 1;
+                same_episodes(&clean, &s);
+                // What is neither read nor named lost was in flight at the end.
+                let accounted: BTreeSet<u32> = seqs(&s).union(&lost(&s)).copied().collect();
+                assert!(
+                    accounted.is_superset(&seqs(&clean)),
+                    "damage {n} at byte {at}: {:?}",
+                    s.damage
+                );
+                assert!(
+                    !s.damage.is_empty() || b == bytes || s.truncated,
+                    "damage {n} at byte {at} went unnoticed"
+                );
+            }
+            Err(e) => {
+                refused += 1;
+                assert_eq!(e.to_string().lines().count(), 1, "{e}");
+            }
+        }
+    }
+    assert!(read > 250, "{read} read, {refused} refused");
 }

@@ -22,7 +22,8 @@ pub struct Damage {
     /// 1-based ordinal of the first chunk lost in it, and how many chunks were lost (0: none).
     pub first_chunk: usize,
     pub chunks: usize,
-    /// Whether it lies in the summary section (after `DataEnd`), which holds no messages.
+    /// Whether it lies after the data section (in the summary or past the closing magic),
+    /// where no messages are.
     pub in_summary: bool,
     /// Log times (ns, inclusive) the messages lost in it can have; `None`: it held none.
     pub window: Option<(u64, u64)>,
@@ -70,7 +71,7 @@ impl Damage {
         };
         let last = self.first_chunk + self.chunks.saturating_sub(1);
         let which = match self.chunks {
-            _ if self.in_summary => "in the summary section".to_string(),
+            _ if self.in_summary => "after the data section".to_string(),
             0 => "outside the chunks".to_string(),
             1 => format!("chunk {} of {total_chunks}", self.first_chunk),
             _ => format!("chunks {}-{last} of {total_chunks}", self.first_chunk),

@@ -52,6 +52,7 @@ impl Layout {
             data_end: None,
             defs: Vec::new(),
             summary_defs: Vec::new(),
+            summary_trusted: false,
             metadata: None,
             spans: Vec::new(),
             damage: Vec::new(),
@@ -115,9 +116,11 @@ struct Walker<'a> {
     section: Section,
     /// Where DataEnd starts and its data section CRC.
     data_end: Option<(usize, u32)>,
-    /// Definitions in the data section, and in the summary (trusted if its CRC matches).
+    /// Definitions in the data section, and in the summary.
     defs: Vec<Def>,
     summary_defs: Vec<Def>,
+    /// Whether the summary was read whole and its CRC matches (or it has none).
+    summary_trusted: bool,
     metadata: Option<BTreeMap<String, String>>,
     spans: Vec<Span>,
     damage: Vec<Found>,
@@ -130,8 +133,8 @@ impl Walker<'_> {
         let limit = self.footer_at.unwrap_or(self.bytes.len());
         let mut at = mcap::MAGIC.len();
         loop {
-            if Some(at) == self.footer_at {
-                self.check_summary(at);
+            if Some(at) == self.footer_at || closes_at(self.bytes, at) {
+                self.close(at);
                 return;
             }
             if at == limit {
@@ -188,7 +191,7 @@ impl Walker<'_> {
             return None;
         };
         let header_time = (self.bytes[at] == op::CHUNK)
-            .then(|| parse::chunk_times(&self.bytes[at + 9..limit]))
+            .then(|| self.bytes.get(at + 9..limit).and_then(parse::chunk_times))
             .flatten();
         let chunks = match self.section {
             Section::Data => usize::from(self.bytes[at] == op::CHUNK) + shaped,
@@ -213,7 +216,22 @@ impl Walker<'_> {
         Some(next)
     }
 
-    /// At the footer: the summary's definitions count if its CRC matches.
+    /// At the footer: the summary's definitions count if its CRC matches; bytes after the
+    /// closing magic are damage.
+    fn close(&mut self, footer_at: usize) {
+        self.check_summary(footer_at);
+        let end = footer_at + FOOTER_LEN + mcap::MAGIC.len();
+        if end < self.bytes.len() {
+            let mut d = Damage::unlocated("bytes after the closing magic", true);
+            (d.at, d.bytes) = (Some(end as u64), (self.bytes.len() - end) as u64);
+            self.damage.push(Found {
+                damage: d,
+                spans_before: self.spans.len(),
+                header_time: None,
+            });
+        }
+    }
+
     fn check_summary(&mut self, footer_at: usize) {
         let Some((data_end, _)) = self.data_end else {
             return;
@@ -224,22 +242,23 @@ impl Walker<'_> {
                 .try_into()
                 .expect("4 bytes"),
         );
-        let damaged_before = self.damage.iter().any(|f| f.damage.in_summary);
-        if crc != 0
-            && !damaged_before
-            && crc32fast::hash(&self.bytes[summary_start..footer_at + 25]) != crc
-        {
+        if self.damage.iter().any(|f| f.damage.in_summary) {
+            return;
+        }
+        if crc != 0 && crc32fast::hash(&self.bytes[summary_start..footer_at + 25]) != crc {
             self.damage.push(Found {
                 damage: Damage::unlocated("the summary section's CRC does not match", true),
                 spans_before: self.spans.len(),
                 header_time: None,
             });
+        } else {
+            self.summary_trusted = true;
         }
     }
 
     fn finish(mut self) -> Result<Layout, String> {
         self.check_data_section();
-        if !self.damage.iter().any(|f| f.damage.in_summary) {
+        if self.summary_trusted {
             self.defs.append(&mut self.summary_defs);
         }
         let channels = resolve(self.defs)?;
@@ -310,15 +329,19 @@ fn window(
     }
 }
 
-/// The first position from `from` where a record that proves itself starts: a chunk whose
-/// lengths agree and whose CRC matches, a `DataEnd`, or the `ganglion` metadata. Also returns how
+/// The first position from `from` where a record that proves itself starts: the footer with
+/// the closing magic, or in the data section a chunk whose lengths agree and whose CRC matches,
+/// a `DataEnd`, or the `ganglion` metadata. Also returns how
 /// many chunk-shaped records it passed whose contents failed, each a lost chunk.
 fn resync(bytes: &[u8], from: usize, limit: usize, section: Section) -> (Option<usize>, usize) {
     let mut shaped = 0;
-    if section == Section::Summary {
-        return (None, 0);
-    }
     for i in from..limit {
+        if closes_at(bytes, i) {
+            return (Some(i), shaped);
+        }
+        if section == Section::Summary {
+            continue;
+        }
         match bytes[i] {
             op::CHUNK if parse::chunk_shaped(bytes, i, limit) => {
                 if read_at(bytes, i, limit, section).is_ok() {
@@ -336,6 +359,14 @@ fn resync(bytes: &[u8], from: usize, limit: usize, section: Section) -> (Option<
         }
     }
     (None, shaped)
+}
+
+/// Whether a footer record followed by the closing magic starts at `at`.
+fn closes_at(bytes: &[u8], at: usize) -> bool {
+    let magic_at = at + FOOTER_LEN;
+    bytes.get(at) == Some(&op::FOOTER)
+        && bytes.get(at + 1..at + 9) == Some(&20u64.to_le_bytes()[..])
+        && bytes.get(magic_at..magic_at + mcap::MAGIC.len()) == Some(mcap::MAGIC)
 }
 
 /// Whether a metadata record named `ganglion` starts at `at` (its name is its first field).
