@@ -395,8 +395,9 @@ fn repair_writes_exactly_the_recovered_episodes() {
     assert_eq!(s.metadata, clean.metadata);
     let copy = std::fs::read(&out).expect("copy");
     assert!(mcap::Summary::read(&copy).expect("indexed").is_some());
-    // Repair never overwrites.
+    // Repair never overwrites, and leaves what was there.
     assert!(record::repair(&src, &out).is_err());
+    assert_eq!(std::fs::read(&out).expect("still there"), copy);
 }
 
 #[test]

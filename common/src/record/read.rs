@@ -284,8 +284,27 @@ impl Collected {
 pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
     let bytes = read_bytes(path)?;
     let scan = scan_layout(path, &bytes, open(path, &bytes)?)?;
+    let file = std::fs::File::create_new(out)
+        .map_err(|e| ReadError::Io(out.to_path_buf(), e.to_string()))?;
+    // A copy that failed half-way is removed, never left looking like a recording.
+    let written = write_copy(path, &bytes, &scan, file, out)
+        .and_then(|()| scan_checked(out, scan.episodes.len()));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(out);
+        return Err(e);
+    }
+    Ok(scan)
+}
+
+/// Writes the complete episodes of `scan` (of `path`, whose bytes are `bytes`) into `file`.
+fn write_copy(
+    path: &Path,
+    bytes: &[u8],
+    scan: &FileScan,
+    file: std::fs::File,
+    out: &Path,
+) -> Result<(), ReadError> {
     let io = |e: String| ReadError::Io(out.to_path_buf(), e);
-    let file = std::fs::File::create_new(out).map_err(|e| io(e.to_string()))?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
@@ -296,12 +315,12 @@ pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
         metadata: scan.metadata.clone(),
     })
     .map_err(|e| io(e.to_string()))?;
-    let keep = Keep::new(&scan);
+    let keep = Keep::new(scan);
     // A second walk: the first one's messages are gone into `scan`.
-    let layout = open(path, &bytes)?;
+    let layout = open(path, bytes)?;
     let mut failed = None;
     layout
-        .for_each_message(&bytes, |m| {
+        .for_each_message(bytes, |m| {
             if keep.wants(m) {
                 w.write(m).map_err(|e| {
                     failed = Some(e.to_string());
@@ -315,8 +334,7 @@ pub fn repair(path: &Path, out: &Path) -> Result<FileScan, ReadError> {
             None => ReadError::Malformed(path.to_path_buf(), m),
         })?;
     w.finish().map_err(|e| io(e.to_string()))?;
-    scan_checked(out, scan.episodes.len())?;
-    Ok(scan)
+    Ok(())
 }
 
 /// The messages of the complete episodes of a scan: by (env, log time) per topic.
