@@ -18,7 +18,7 @@ fn any_split_of_the_envs_collects_the_same_bits() {
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
         let params = policy.init_params(2);
-        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.1);
+        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
         let collect = |parts: usize| {
             let mut groups = split_groups(kind, 5, 6, parts);
             let a = collect_all(&mut groups, &policy, &params, &norm, 1, 40);
@@ -73,7 +73,7 @@ fn envs_restored_from_their_cursors_continue_bit_for_bit() {
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
         let params = policy.init_params(4);
-        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.1);
+        let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
         // 3 envs, 3 iterations of 70 steps: pr2 episodes (100 steps) end mid-iteration.
         let mut group = split_groups(kind, 9, 3, 1).remove(0);
         let mut tracker = EnvTracker::new(3, env.action_dim());

@@ -24,7 +24,7 @@ pub fn ipc(floats: usize, repeats: usize, as_json: bool) -> anyhow::Result<()> {
         "--floats and --repeats must be at least 1"
     );
     let run = format!("bench-{}", wire::new_run_id());
-    let norm = RunningStats::new(OBS_DIM).normaliser(10.0, 0.1);
+    let norm = RunningStats::new(OBS_DIM).normaliser(10.0, 0.0);
     let params: Vec<f32> = (0..floats).map(|i| (i as f32).sin()).collect();
     let (ready_tx, ready_rx) = mpsc::channel();
     let (done_tx, done_rx) = mpsc::channel::<Instant>();

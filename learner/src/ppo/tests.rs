@@ -128,7 +128,7 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
         ..PpoConfig::default()
     };
     let mut state = LearnerState::new(&policy, env.layout(), &cfg, 2, 1);
-    let norm = state.obs_stats.normaliser(10.0, 0.1);
+    let norm = state.obs_stats.normaliser(10.0, 0.0);
     let mut group = ganglion_common::rollout::EnvGroup::new(kind, 1, 0, 2);
     let mut rollout = group.collect(&policy, &state.params, &norm, 1, 32);
     rollout.section_mut(Section::Rewards)[5] = f32::NAN;
