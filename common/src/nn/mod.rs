@@ -12,6 +12,7 @@ mod gru;
 mod linear;
 mod ops;
 mod params;
+mod simd;
 
 pub use ops::{gemm, matmul_flops};
 

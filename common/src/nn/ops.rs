@@ -4,6 +4,7 @@
 //! slices of the flat parameter buffer, so `y = x·W + b`.
 
 use super::Float;
+use super::simd;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -53,31 +54,51 @@ pub fn gemm_nt<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, n: usize, k: u
 
 /// Adds `bias` (n) to every row of `y` (rows × n).
 pub fn add_bias<T: Float>(y: &mut [T], bias: &[T]) {
-    for row in y.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v += *b;
-        }
-    }
+    simd::run(
+        #[inline(always)]
+        || {
+            for row in y.chunks_exact_mut(bias.len()) {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    *v += *b;
+                }
+            }
+        },
+    )
 }
 
 /// `g[j] += Σ_rows dy[row, j]`.
 pub fn add_col_sums<T: Float>(g: &mut [T], dy: &[T]) {
-    for row in dy.chunks_exact(g.len()) {
-        for (a, d) in g.iter_mut().zip(row) {
-            *a += *d;
-        }
-    }
+    simd::run(
+        #[inline(always)]
+        || {
+            for row in dy.chunks_exact(g.len()) {
+                for (a, d) in g.iter_mut().zip(row) {
+                    *a += *d;
+                }
+            }
+        },
+    )
 }
 
 pub fn tanh_inplace<T: Float>(y: &mut [T]) {
-    for v in y.iter_mut() {
-        *v = Float::tanh(*v);
-    }
+    simd::run(
+        #[inline(always)]
+        || {
+            for v in y.iter_mut() {
+                *v = Float::tanh(*v);
+            }
+        },
+    )
 }
 
 /// `dy ← dy · (1 − y²)` for `y = tanh(x)`.
 pub fn tanh_backward<T: Float>(dy: &mut [T], y: &[T]) {
-    for (d, v) in dy.iter_mut().zip(y) {
-        *d *= T::ONE - *v * *v;
-    }
+    simd::run(
+        #[inline(always)]
+        || {
+            for (d, v) in dy.iter_mut().zip(y) {
+                *d *= T::ONE - *v * *v;
+            }
+        },
+    )
 }
