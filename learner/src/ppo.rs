@@ -14,9 +14,9 @@
 
 use crate::config::PpoConfig;
 use ganglion_common::env::ObsLayout;
-use ganglion_common::nn::{Adam, Float, clip_grad_norm};
+use ganglion_common::nn::{Adam, Float, grad_norm};
 use ganglion_common::norm::{Normaliser, RunningStats};
-use ganglion_common::policy::{Policy, entropy, log_prob, log_prob_backward};
+use ganglion_common::policy::{Forward, Policy, entropy, log_prob, log_prob_backward};
 use ganglion_common::rng::{Rng, derive_seed};
 use ganglion_common::rollout::Rollout;
 use ganglion_common::rollout::{STREAM_INIT, STREAM_LEARNER};
@@ -82,6 +82,7 @@ pub struct UpdateStats {
 }
 
 /// One minibatch, already normalised.
+#[derive(Default)]
 pub struct Minibatch<T> {
     pub obs: Vec<T>,
     pub actions: Vec<T>,
@@ -89,6 +90,23 @@ pub struct Minibatch<T> {
     pub adv: Vec<T>,
     pub returns: Vec<T>,
     pub rows: usize,
+}
+
+impl Minibatch<f32> {
+    /// Empties the minibatch and fills its rows, observations and actions from the batch rows
+    /// `idx`; the caller then extends the per-row columns.
+    fn gather(&mut self, idx: &[usize], b_obs: &[f32], d: usize, b_act: &[f32], a: usize) {
+        self.obs.clear();
+        self.actions.clear();
+        self.old_logp.clear();
+        self.adv.clear();
+        self.returns.clear();
+        for &i in idx {
+            self.obs.extend_from_slice(&b_obs[i * d..(i + 1) * d]);
+            self.actions.extend_from_slice(&b_act[i * a..(i + 1) * a]);
+        }
+        self.rows = idx.len();
+    }
 }
 
 /// Loss terms of one minibatch.
@@ -127,44 +145,95 @@ pub fn gae(
     (adv, returns)
 }
 
+/// The buffers of one part of a minibatch (see [`minibatch_loss_in`]), kept across minibatches
+/// so that the update allocates nothing per minibatch.
+struct Part<T> {
+    forward: Forward<T>,
+    dmu: Vec<T>,
+    dv: Vec<T>,
+    dlog_std: Vec<T>,
+    grad: Vec<T>,
+    losses: Losses,
+}
+
+/// Scratch for [`minibatch_loss_in`]: one [`Part`] per thread.
+pub struct Workspace<T> {
+    parts: Vec<Part<T>>,
+}
+
+impl<T: Float> Workspace<T> {
+    pub fn new(policy: &Policy, threads: usize) -> Self {
+        let parts = (0..threads.max(1))
+            .map(|_| Part {
+                forward: policy.new_forward(),
+                dmu: Vec::new(),
+                dv: Vec::new(),
+                dlog_std: Vec::new(),
+                grad: vec![T::ZERO; policy.num_params()],
+                losses: Losses::default(),
+            })
+            .collect();
+        Workspace { parts }
+    }
+
+    /// The gradient of the last [`minibatch_loss_in`].
+    pub fn grad(&mut self) -> &mut [T] {
+        &mut self.parts[0].grad
+    }
+}
+
 /// The PPO loss of a minibatch and its gradient with respect to θ:
 /// L = mean(max(−A·ρ, −A·clip(ρ, 1 ± ε))) + c_v·½·mean((V − R)²) − c_e·H, ρ = exp(log π − log π_old).
-///
-/// The rows are split into `cfg.threads` fixed contiguous parts whose gradients are computed on
-/// pool threads and summed in part order, so the result depends on `threads` but never on
-/// timing.
+#[cfg(test)]
 pub fn minibatch_loss<T: Float>(
     policy: &Policy,
     theta: &[T],
     mb: &Minibatch<T>,
     cfg: &PpoConfig,
 ) -> (Losses, Vec<T>) {
+    let mut ws = Workspace::new(policy, cfg.threads);
+    let losses = minibatch_loss_in(policy, theta, mb, cfg, &mut ws);
+    (losses, ws.grad().to_vec())
+}
+
+/// [`minibatch_loss`] into the buffers of `ws`; the gradient is `ws.grad()`.
+///
+/// The rows are split into `cfg.threads` fixed contiguous parts whose gradients are computed on
+/// pool threads and summed in part order, so the result depends on `threads` but never on
+/// timing.
+pub fn minibatch_loss_in<T: Float>(
+    policy: &Policy,
+    theta: &[T],
+    mb: &Minibatch<T>,
+    cfg: &PpoConfig,
+    ws: &mut Workspace<T>,
+) -> Losses {
     let n = mb.rows;
-    let parts = cfg.threads.clamp(1, n.max(1));
-    let bounds: Vec<std::ops::Range<usize>> = (0..parts)
-        .map(|p| p * n / parts..(p + 1) * n / parts)
-        .collect();
-    let results: Vec<(Losses, Vec<T>)> = if parts == 1 {
-        vec![partial_loss(policy, theta, mb, 0..n, cfg)]
+    let n_parts = cfg.threads.clamp(1, n.max(1));
+    if ws.parts.len() < n_parts {
+        *ws = Workspace::new(policy, n_parts);
+    }
+    let parts = &mut ws.parts[..n_parts];
+    let range = |p: usize| p * n / n_parts..(p + 1) * n / n_parts;
+    if n_parts == 1 {
+        partial_loss(policy, theta, mb, range(0), cfg, &mut parts[0]);
     } else {
         // rayon's pool threads persist: spawning two threads per minibatch cost 7 % of a
-        // run in kernel time. `collect` keeps the part order.
+        // run in kernel time. Each part writes only its own buffers.
         use rayon::prelude::*;
-        bounds
-            .into_par_iter()
-            .map(|r| partial_loss(policy, theta, mb, r, cfg))
-            .collect()
-    };
-    let mut results = results.into_iter();
-    let (mut losses, mut grad) = results.next().expect("one part");
-    for (l, g) in results {
-        for (a, b) in grad.iter_mut().zip(&g) {
-            *a += *b;
-        }
-        losses.pg_loss += l.pg_loss;
-        losses.v_loss += l.v_loss;
-        losses.approx_kl += l.approx_kl;
-        losses.clip_frac += l.clip_frac;
+        parts
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(p, part)| partial_loss(policy, theta, mb, range(p), cfg, part));
+    }
+    let (first, rest) = parts.split_at_mut(1);
+    let (losses, grad) = (&mut first[0].losses, &mut first[0].grad);
+    for part in rest.iter() {
+        sum_into(grad, &part.grad);
+        losses.pg_loss += part.losses.pg_loss;
+        losses.v_loss += part.losses.v_loss;
+        losses.approx_kl += part.losses.approx_kl;
+        losses.clip_frac += part.losses.clip_frac;
     }
     let log_std = policy.log_std(theta);
     let ent_c = T::from_f64(cfg.ent_coef);
@@ -173,6 +242,7 @@ pub fn minibatch_loss<T: Float>(
         // −c_e·H, with ∂H/∂log σ_i = 1.
         grad[off + i] -= ent_c;
     }
+    let mut losses = *losses;
     let nf = n as f64;
     losses.pg_loss /= nf;
     losses.v_loss /= nf;
@@ -180,33 +250,47 @@ pub fn minibatch_loss<T: Float>(
     losses.clip_frac /= nf;
     losses.entropy = entropy(log_std).to_f64();
     losses.total = losses.pg_loss + cfg.vf_coef * losses.v_loss - cfg.ent_coef * losses.entropy;
-    (losses, grad)
+    losses
+}
+
+/// `a += b`, elementwise, in chunks the compiler vectorises.
+fn sum_into<T: Float>(a: &mut [T], b: &[T]) {
+    for (x, y) in a.chunks_mut(64).zip(b.chunks(64)) {
+        for (x, y) in x.iter_mut().zip(y) {
+            *x += *y;
+        }
+    }
 }
 
 /// Sums of the loss terms over `rows` of the minibatch, and their gradient, scaled by 1/n of
-/// the whole minibatch.
+/// the whole minibatch, into `part`.
 fn partial_loss<T: Float>(
     policy: &Policy,
     theta: &[T],
     mb: &Minibatch<T>,
     rows: std::ops::Range<usize>,
     cfg: &PpoConfig,
-) -> (Losses, Vec<T>) {
+    part: &mut Part<T>,
+) {
     let (a, d) = (policy.n_act, policy.obs_dim);
     let n = rows.len();
-    let f = policy.forward(theta, &mb.obs[rows.start * d..rows.end * d], n);
-    let log_std = policy.log_std(theta).to_vec();
+    let obs = &mb.obs[rows.start * d..rows.end * d];
+    let f = &mut part.forward;
+    policy.forward_into(theta, obs, n, f);
+    let log_std = policy.log_std(theta);
     let inv_n = T::from_f64(1.0 / mb.rows as f64);
     let (lo, hi) = (T::from_f64(1.0 - cfg.clip), T::from_f64(1.0 + cfg.clip));
-    let mut dmu = vec![T::ZERO; n * a];
-    let mut dlog_std = vec![T::ZERO; a];
+    part.dmu.clear();
+    part.dmu.resize(n * a, T::ZERO);
+    part.dlog_std.clear();
+    part.dlog_std.resize(a, T::ZERO);
     let mut losses = Losses::default();
     for (b, row) in rows.clone().enumerate() {
         let (act, mu) = (
             &mb.actions[row * a..(row + 1) * a],
             &f.mu[b * a..(b + 1) * a],
         );
-        let logp = log_prob(act, mu, &log_std);
+        let logp = log_prob(act, mu, log_std);
         let log_ratio = logp - mb.old_logp[row];
         let ratio = log_ratio.exp();
         let adv = mb.adv[row];
@@ -224,30 +308,27 @@ fn partial_loss<T: Float>(
             log_prob_backward(
                 act,
                 mu,
-                &log_std,
+                log_std,
                 w,
-                &mut dmu[b * a..(b + 1) * a],
-                &mut dlog_std,
+                &mut part.dmu[b * a..(b + 1) * a],
+                &mut part.dlog_std,
             );
         }
     }
     let vf = T::from_f64(cfg.vf_coef);
-    let dv: Vec<T> = rows
-        .clone()
-        .enumerate()
-        .map(|(b, row)| {
-            let diff = f.value[b] - mb.returns[row];
-            losses.v_loss += 0.5 * (diff * diff).to_f64();
-            vf * diff * inv_n
-        })
-        .collect();
-    let mut grad = vec![T::ZERO; theta.len()];
-    policy.backward(theta, &mut grad, &f, &dmu, dv);
-    let off = policy.log_std_offset();
-    for (i, g) in dlog_std.iter().enumerate() {
-        grad[off + i] += *g;
+    part.dv.clear();
+    for (b, row) in rows.enumerate() {
+        let diff = f.value[b] - mb.returns[row];
+        losses.v_loss += 0.5 * (diff * diff).to_f64();
+        part.dv.push(vf * diff * inv_n);
     }
-    (losses, grad)
+    part.grad.fill(T::ZERO);
+    policy.backward(theta, &mut part.grad, f, obs, &part.dmu, &part.dv);
+    let off = policy.log_std_offset();
+    for (i, g) in part.dlog_std.iter().enumerate() {
+        part.grad[off + i] += *g;
+    }
+    part.losses = losses;
 }
 
 /// Runs steps 1–6 on `r`, collected with `state.params` under `norm`.
@@ -334,35 +415,34 @@ pub fn update(
     let mut stats = UpdateStats::default();
     let mut n_updates = 0usize;
     let mut b_idx: Vec<usize> = (0..batch).collect();
+    let mut ws = Workspace::new(policy, cfg.threads);
+    let mut mb = Minibatch::default();
     for _epoch in 0..cfg.epochs {
         shuffle(&mut b_idx, &mut state.rng);
         for mb_idx in b_idx.chunks(mb_len) {
-            let mut mb_adv: Vec<f32> = mb_idx.iter().map(|&i| b_adv[i] as f32).collect();
-            if cfg.norm_adv && mb_adv.len() > 1 {
-                normalise(&mut mb_adv);
+            mb.gather(mb_idx, &b_obs, d, r.actions(), a);
+            mb.old_logp.extend(mb_idx.iter().map(|&i| r.logp()[i]));
+            mb.adv.extend(mb_idx.iter().map(|&i| b_adv[i] as f32));
+            if cfg.norm_adv && mb.adv.len() > 1 {
+                normalise(&mut mb.adv);
             }
-            let mb = Minibatch {
-                obs: mb_idx
-                    .iter()
-                    .flat_map(|&i| b_obs[i * d..(i + 1) * d].iter().copied())
-                    .collect(),
-                actions: mb_idx
-                    .iter()
-                    .flat_map(|&i| r.actions()[i * a..(i + 1) * a].iter().copied())
-                    .collect(),
-                old_logp: mb_idx.iter().map(|&i| r.logp()[i]).collect(),
-                adv: mb_adv,
-                returns: mb_idx.iter().map(|&i| b_returns[i] as f32).collect(),
-                rows: mb_idx.len(),
-            };
-            let (losses, mut grad) = minibatch_loss(policy, &state.params, &mb, cfg);
-            // The NaN guard: a non-finite loss or gradient never reaches θ.
-            if !losses.total.is_finite() || grad.iter().any(|g| !g.is_finite()) {
+            mb.returns
+                .extend(mb_idx.iter().map(|&i| b_returns[i] as f32));
+            let losses = minibatch_loss_in(policy, &state.params, &mb, cfg, &mut ws);
+            let grad = ws.grad();
+            // The NaN guard: a non-finite loss or gradient never reaches θ. The f64 sum of
+            // squares of finite f32 values cannot overflow, so the norm is finite exactly when
+            // every gradient is.
+            let norm = grad_norm(grad);
+            if !losses.total.is_finite() || !norm.is_finite() {
                 stats.skipped += 1;
                 continue;
             }
-            stats.grad_norm += clip_grad_norm(&mut grad, cfg.max_grad_norm);
-            state.adam.step(&mut state.params, &grad, lr as f32);
+            stats.grad_norm += norm;
+            let scale = clip_scale(norm, cfg.max_grad_norm);
+            state
+                .adam
+                .step_scaled(&mut state.params, grad, scale, lr as f32);
             stats.policy_loss += losses.pg_loss;
             stats.value_loss += losses.v_loss;
             stats.entropy += losses.entropy;
@@ -403,6 +483,12 @@ pub fn update(
     state.step += batch as u64;
     state.iteration += 1;
     stats
+}
+
+/// The factor that clips a gradient of global norm `norm` to at most `max_norm` (as
+/// `clip_grad_norm`).
+fn clip_scale(norm: f64, max_norm: f64) -> Option<f32> {
+    (norm > max_norm).then(|| (max_norm / (norm + 1e-6)) as f32)
 }
 
 /// Fisher-Yates with the learner's stream.

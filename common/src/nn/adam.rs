@@ -1,5 +1,7 @@
 //! Adam over the whole flat buffer, and global gradient-norm clipping.
 
+use super::simd;
+
 /// Adam's state: one moment pair per parameter.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
@@ -23,18 +25,34 @@ impl Adam {
 
     /// One step of size `lr` with β = (0.9, 0.999).
     pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f32) {
+        self.step_scaled(params, grads, None, lr);
+    }
+
+    /// [`Adam::step`] on the gradients times `scale` (the factor of `clip_grad_norm`, if it
+    /// clips): the same values as clipping first, in one pass.
+    pub fn step_scaled(&mut self, params: &mut [f32], grads: &[f32], scale: Option<f32>, lr: f32) {
         const B1: f32 = 0.9;
         const B2: f32 = 0.999;
         self.t += 1;
         let c1 = 1.0 - B1.powi(self.t as i32);
         let c2 = 1.0 - B2.powi(self.t as i32);
         let step = lr * c2.sqrt() / c1;
-        for i in 0..params.len() {
-            let g = grads[i];
-            self.m[i] = B1 * self.m[i] + (1.0 - B1) * g;
-            self.v[i] = B2 * self.v[i] + (1.0 - B2) * g * g;
-            params[i] -= step * self.m[i] / (self.v[i].sqrt() + self.eps * c2.sqrt());
-        }
+        let eps = self.eps * c2.sqrt();
+        let moments = self.m.iter_mut().zip(self.v.iter_mut());
+        simd::run(
+            #[inline(always)]
+            || {
+                for ((p, g), (m, v)) in params.iter_mut().zip(grads).zip(moments) {
+                    let g = match scale {
+                        Some(s) => *g * s,
+                        None => *g,
+                    };
+                    *m = B1 * *m + (1.0 - B1) * g;
+                    *v = B2 * *v + (1.0 - B2) * g * g;
+                    *p -= step * *m / (v.sqrt() + eps);
+                }
+            },
+        )
     }
 }
 

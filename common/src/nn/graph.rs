@@ -5,7 +5,8 @@
 //! (row `i·B + b` is sample b of the type's i-th node), so each layer runs as one matmul over all
 //! samples and all nodes that share its weights.
 
-use super::{Float, Gru, GruCache, Mlp, MlpCache, ParamLayout};
+use super::ops::fit;
+use super::{Float, Gru, GruCache, Mlp, MlpCache, ParamLayout, simd};
 
 /// The graph's shape as the network sees it.
 #[derive(Clone, Debug)]
@@ -39,17 +40,48 @@ pub struct Propagation {
     pub k: usize,
 }
 
-/// One round's message and GRU caches, per node type.
-type StepCache<T> = (Vec<MlpCache<T>>, Vec<GruCache<T>>);
+/// One round, per node type: the message MLP's cache, the aggregated messages (the GRU's
+/// input) and the GRU's cache.
+#[derive(Clone, Debug, Default)]
+struct StepCache<T> {
+    msg: Vec<MlpCache<T>>,
+    agg: Vec<Vec<T>>,
+    gru: Vec<GruCache<T>>,
+}
 
-/// What the backward pass needs: per step, the message and GRU caches of each type.
-#[derive(Clone, Debug)]
+/// What the backward pass needs (every round's caches) and its scratch; the gradient of the
+/// initial states ends in `dh`. Reused from minibatch to minibatch.
+#[derive(Clone, Debug, Default)]
 pub struct PropCache<T> {
     steps: Vec<StepCache<T>>,
+    dh: Vec<Vec<T>>,
+    dmsg: Vec<Vec<T>>,
     rows: usize,
 }
 
+impl<T> PropCache<T> {
+    /// Final states of type `t` after the last forward.
+    pub fn output(&self, t: usize) -> &[T] {
+        self.steps.last().expect("at least one step").gru[t].output()
+    }
+
+    /// Gradient of type `t`'s initial states after the last backward.
+    pub fn dh0(&self, t: usize) -> &[T] {
+        &self.dh[t]
+    }
+}
+
+/// The states entering round `s`: the initial ones, or the previous round's GRU outputs.
+fn state<'a, T>(h0: &[&'a [T]], done: &'a [StepCache<T>], s: usize, t: usize) -> &'a [T] {
+    if s == 0 {
+        h0[t]
+    } else {
+        done[s - 1].gru[t].output()
+    }
+}
+
 impl Propagation {
+    /// `steps` ≥ 1 rounds of messages over the types `type_names`.
     pub fn new(
         layout: &mut ParamLayout,
         name: &str,
@@ -57,6 +89,7 @@ impl Propagation {
         k: usize,
         steps: usize,
     ) -> Self {
+        assert!(steps >= 1, "propagation needs at least one step");
         let msg = type_names
             .iter()
             .map(|t| {
@@ -76,77 +109,98 @@ impl Propagation {
         Propagation { msg, gru, steps, k }
     }
 
-    /// Runs `steps` rounds from the states `h` (one block per type) of `rows` samples.
+    /// Runs `steps` rounds from the states `h0` (one block per type) of `rows` samples; the
+    /// final states are `c.output(t)`.
     pub fn forward<T: Float>(
         &self,
         p: &[T],
         g: &GraphShape,
-        mut h: Vec<Vec<T>>,
+        h0: &[&[T]],
         rows: usize,
-    ) -> (Vec<Vec<T>>, PropCache<T>) {
-        let k = self.k;
-        let block = rows * k;
-        let mut cache = PropCache {
-            steps: Vec::with_capacity(self.steps),
-            rows,
-        };
-        for _ in 0..self.steps {
-            let msg: Vec<MlpCache<T>> = (0..g.n_types())
-                .map(|t| self.msg[t].forward(p, h[t].clone(), g.n_per_type[t] * rows))
-                .collect();
-            let mut agg: Vec<Vec<T>> = (0..g.n_types())
-                .map(|t| vec![T::ZERO; g.n_per_type[t] * block])
-                .collect();
-            let src: Vec<&[T]> = msg.iter().map(|c| c.output()).collect();
-            mean_over_neighbours(g, block, &src, &mut agg, false);
-            let mut grus = Vec::with_capacity(g.n_types());
-            let mut next = Vec::with_capacity(g.n_types());
-            for (t, (a, ht)) in agg.into_iter().zip(h).enumerate() {
-                let (out, c) = self.gru[t].forward(p, a, ht, g.n_per_type[t] * rows);
-                next.push(out);
-                grus.push(c);
+        c: &mut PropCache<T>,
+    ) {
+        let (n_types, block) = (g.n_types(), rows * self.k);
+        c.rows = rows;
+        c.steps.resize_with(self.steps, StepCache::default);
+        for s in 0..self.steps {
+            let (done, rest) = c.steps.split_at_mut(s);
+            let st = &mut rest[0];
+            st.msg.resize_with(n_types, MlpCache::default);
+            st.agg.resize_with(n_types, Vec::new);
+            st.gru.resize_with(n_types, GruCache::default);
+            for t in 0..n_types {
+                let x = state(h0, done, s, t);
+                self.msg[t].forward(p, x, g.n_per_type[t] * rows, &mut st.msg[t]);
+                fit(&mut st.agg[t], g.n_per_type[t] * block);
+                st.agg[t].fill(T::ZERO);
             }
-            h = next;
-            cache.steps.push((msg, grus));
+            let src: Vec<&[T]> = st.msg.iter().map(MlpCache::output).collect();
+            mean_over_neighbours(g, block, &src, &mut st.agg, false);
+            for t in 0..n_types {
+                let x = state(h0, done, s, t);
+                let n = g.n_per_type[t] * rows;
+                self.gru[t].forward(p, &st.agg[t], x, n, &mut st.gru[t]);
+            }
         }
-        (h, cache)
     }
 
-    /// Backpropagates the gradient of the final states; returns that of the initial states.
+    /// Backpropagates the gradient `dh` of the final states of the last forward from `h0`;
+    /// the gradient of the initial states is `c.dh0(t)`.
     pub fn backward<T: Float>(
         &self,
         p: &[T],
         grad: &mut [T],
         g: &GraphShape,
-        cache: &PropCache<T>,
-        mut dh: Vec<Vec<T>>,
-    ) -> Vec<Vec<T>> {
-        let block = cache.rows * self.k;
-        for (msg, grus) in cache.steps.iter().rev() {
-            let mut dagg = Vec::with_capacity(g.n_types());
-            let mut dprev = Vec::with_capacity(g.n_types());
-            for t in 0..g.n_types() {
-                let (dm, dh_t) = self.gru[t].backward(p, grad, &grus[t], &dh[t]);
-                dagg.push(dm);
-                dprev.push(dh_t);
-            }
-            let mut dmsg: Vec<Vec<T>> = (0..g.n_types())
-                .map(|t| vec![T::ZERO; g.n_per_type[t] * block])
-                .collect();
-            let src: Vec<&[T]> = dagg.iter().map(Vec::as_slice).collect();
-            mean_over_neighbours(g, block, &src, &mut dmsg, true);
-            for t in 0..g.n_types() {
-                let dx = self.msg[t]
-                    .backward(p, grad, &msg[t], std::mem::take(&mut dmsg[t]), true)
-                    .expect("asked for dx");
-                for (a, b) in dprev[t].iter_mut().zip(dx) {
-                    *a += b;
-                }
-            }
-            dh = dprev;
+        h0: &[&[T]],
+        c: &mut PropCache<T>,
+        dh: &[&[T]],
+    ) {
+        let n_types = g.n_types();
+        let PropCache {
+            steps,
+            dh: dcur,
+            dmsg,
+            rows,
+        } = c;
+        let block = *rows * self.k;
+        dcur.resize_with(n_types, Vec::new);
+        dmsg.resize_with(n_types, Vec::new);
+        for t in 0..n_types {
+            fit(&mut dcur[t], dh[t].len());
+            dcur[t].copy_from_slice(dh[t]);
         }
-        dh
+        for s in (0..self.steps).rev() {
+            let (done, rest) = steps.split_at_mut(s);
+            let st = &mut rest[0];
+            for t in 0..n_types {
+                let x = state(h0, done, s, t);
+                self.gru[t].backward(p, grad, &st.agg[t], x, &mut st.gru[t], &dcur[t]);
+                fit(&mut dmsg[t], g.n_per_type[t] * block);
+                dmsg[t].fill(T::ZERO);
+            }
+            let src: Vec<&[T]> = st.gru.iter().map(GruCache::dm).collect();
+            mean_over_neighbours(g, block, &src, dmsg, true);
+            for t in 0..n_types {
+                let x = state(h0, done, s, t);
+                let dx = self.msg[t]
+                    .backward(p, grad, x, &mut st.msg[t], &dmsg[t], true)
+                    .expect("asked for dx");
+                sum_into(&mut dcur[t], st.gru[t].dh(), dx);
+            }
+        }
     }
+}
+
+/// `dst = a + b`, elementwise.
+fn sum_into<T: Float>(dst: &mut [T], a: &[T], b: &[T]) {
+    simd::run(
+        #[inline(always)]
+        || {
+            for ((d, x), y) in dst.iter_mut().zip(a).zip(b) {
+                *d = *x + *y;
+            }
+        },
+    )
 }
 
 /// Mean aggregation over each receiver's neighbours, on per-type blocks of `block` values.
@@ -170,9 +224,15 @@ fn mean_over_neighbours<T: Float>(
             let (tf, i_f) = (g.node_type[from], g.index_in_type[from]);
             let (tt, i_t) = (g.node_type[to], g.index_in_type[to]);
             let s = &src[tf][i_f * block..(i_f + 1) * block];
-            for (d, x) in dst[tt][i_t * block..(i_t + 1) * block].iter_mut().zip(s) {
-                *d += *x * inv;
-            }
+            let d = &mut dst[tt][i_t * block..(i_t + 1) * block];
+            simd::run(
+                #[inline(always)]
+                || {
+                    for (d, x) in d.iter_mut().zip(s) {
+                        *d += *x * inv;
+                    }
+                },
+            );
         }
     }
 }

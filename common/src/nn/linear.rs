@@ -1,6 +1,6 @@
 //! A dense layer `y = x·W + b` and a tanh MLP built from them.
 
-use super::ops::{add_bias, add_col_sums, gemm, gemm_nt, gemm_tn, tanh_backward, tanh_inplace};
+use super::ops::{add_col_sums, fit, gemm_bias, gemm_nt, gemm_tn, tanh_backward, tanh_inplace};
 use super::{Float, Init, ParamLayout};
 
 /// A dense layer whose `W` (n_in × n_out, row-major) and `b` live in the flat buffer.
@@ -28,23 +28,14 @@ impl Linear {
         &p[self.w..self.w + self.n_in * self.n_out]
     }
 
-    /// `y = x·W + b` for `rows` rows.
-    pub fn forward<T: Float>(&self, p: &[T], x: &[T], rows: usize) -> Vec<T> {
-        let mut y = vec![T::ZERO; rows * self.n_out];
-        gemm(
-            &mut y,
-            x,
-            self.weight(p),
-            rows,
-            self.n_in,
-            self.n_out,
-            false,
-        );
-        add_bias(&mut y, &p[self.b..self.b + self.n_out]);
-        y
+    /// `y = b + x·W` for `rows` rows, into `y` (resized to rows × n_out).
+    pub fn forward<T: Float>(&self, p: &[T], x: &[T], rows: usize, y: &mut Vec<T>) {
+        fit(y, rows * self.n_out);
+        let bias = &p[self.b..self.b + self.n_out];
+        gemm_bias(y, x, self.weight(p), bias, rows, self.n_in);
     }
 
-    /// Accumulates dW = xᵀ·dy and db = Σ dy into `g`; returns dx = dy·Wᵀ if asked.
+    /// Accumulates dW = xᵀ·dy and db = Σ dy into `g`; writes dx = dy·Wᵀ into `dx` if given.
     pub fn backward<T: Float>(
         &self,
         p: &[T],
@@ -52,8 +43,8 @@ impl Linear {
         x: &[T],
         dy: &[T],
         rows: usize,
-        want_dx: bool,
-    ) -> Option<Vec<T>> {
+        dx: Option<&mut Vec<T>>,
+    ) {
         gemm_tn(
             &mut g[self.w..self.w + self.n_in * self.n_out],
             x,
@@ -64,19 +55,10 @@ impl Linear {
             true,
         );
         add_col_sums(&mut g[self.b..self.b + self.n_out], dy);
-        want_dx.then(|| {
-            let mut dx = vec![T::ZERO; rows * self.n_in];
-            gemm_nt(
-                &mut dx,
-                dy,
-                self.weight(p),
-                rows,
-                self.n_out,
-                self.n_in,
-                false,
-            );
-            dx
-        })
+        if let Some(dx) = dx {
+            fit(dx, rows * self.n_in);
+            gemm_nt(dx, dy, self.weight(p), rows, self.n_out, self.n_in, false);
+        }
     }
 }
 
@@ -87,16 +69,18 @@ pub struct Mlp {
     pub tanh_out: bool,
 }
 
-/// What [`Mlp::forward`] keeps for [`Mlp::backward`]: each layer's input, then the output.
-#[derive(Clone, Debug)]
+/// What [`Mlp::forward`] keeps for [`Mlp::backward`] (each layer's output), and the backward
+/// pass's scratch. One cache serves minibatch after minibatch without allocating.
+#[derive(Clone, Debug, Default)]
 pub struct MlpCache<T> {
-    acts: Vec<Vec<T>>,
+    outs: Vec<Vec<T>>,
+    grads: [Vec<T>; 2],
     rows: usize,
 }
 
 impl<T> MlpCache<T> {
     pub fn output(&self) -> &[T] {
-        self.acts.last().expect("an MLP has layers")
+        self.outs.last().expect("an MLP has layers")
     }
 }
 
@@ -135,38 +119,47 @@ impl Mlp {
         i + 1 < self.layers.len() || self.tanh_out
     }
 
-    pub fn forward<T: Float>(&self, p: &[T], x: Vec<T>, rows: usize) -> MlpCache<T> {
-        let mut acts = Vec::with_capacity(self.layers.len() + 1);
-        acts.push(x);
+    /// Runs `rows` rows of `x` through the layers; the output is `c.output()`.
+    pub fn forward<T: Float>(&self, p: &[T], x: &[T], rows: usize, c: &mut MlpCache<T>) {
+        c.rows = rows;
+        c.outs.resize_with(self.layers.len(), Vec::new);
         for (i, l) in self.layers.iter().enumerate() {
-            let mut y = l.forward(p, acts.last().expect("input"), rows);
+            let (done, rest) = c.outs.split_at_mut(i);
+            let input = done.last().map_or(x, Vec::as_slice);
+            l.forward(p, input, rows, &mut rest[0]);
             if self.tanh_after(i) {
-                tanh_inplace(&mut y);
+                tanh_inplace(&mut rest[0]);
             }
-            acts.push(y);
         }
-        MlpCache { acts, rows }
     }
 
-    /// Backpropagates `dy` (gradient of the output); returns the input gradient if asked.
-    pub fn backward<T: Float>(
+    /// Backpropagates `dy` (gradient of the output) for the input `x` of the last forward;
+    /// returns the input gradient if asked.
+    pub fn backward<'c, T: Float>(
         &self,
         p: &[T],
         g: &mut [T],
-        cache: &MlpCache<T>,
-        mut dy: Vec<T>,
+        x: &[T],
+        c: &'c mut MlpCache<T>,
+        dy: &[T],
         want_dx: bool,
-    ) -> Option<Vec<T>> {
+    ) -> Option<&'c [T]> {
+        let MlpCache { outs, grads, rows } = c;
+        let [d, dx] = grads;
+        fit(d, dy.len());
+        d.copy_from_slice(dy);
         for i in (0..self.layers.len()).rev() {
             if self.tanh_after(i) {
-                tanh_backward(&mut dy, &cache.acts[i + 1]);
+                tanh_backward(d, &outs[i]);
             }
+            let input = if i == 0 { x } else { &outs[i - 1] };
             let need = want_dx || i > 0;
-            match self.layers[i].backward(p, g, &cache.acts[i], &dy, cache.rows, need) {
-                Some(dx) => dy = dx,
-                None => return None,
+            self.layers[i].backward(p, g, input, d, *rows, need.then_some(&mut *dx));
+            if !need {
+                return None;
             }
+            std::mem::swap(d, dx);
         }
-        Some(dy)
+        Some(d.as_slice())
     }
 }

@@ -9,11 +9,13 @@ mod adam;
 mod float;
 mod graph;
 mod gru;
+mod kernels;
 mod linear;
 mod ops;
 mod params;
 mod simd;
 
+pub(crate) use ops::fit;
 pub use ops::{gemm, matmul_flops};
 
 pub use adam::{Adam, clip_grad_norm, grad_norm};

@@ -1,10 +1,11 @@
-//! Row-major matrix products on faer, and the elementwise activations.
+//! Row-major matrix products (faer, or `kernels` for thin shapes), and the elementwise
+//! activations.
 //!
 //! Activations are row-major `&[T]` of `rows × cols`; weights are row-major `n_in × n_out`
 //! slices of the flat parameter buffer, so `y = x·W + b`.
 
-use super::Float;
-use super::simd;
+use super::kernels::{self, thin};
+use super::{Float, simd};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -28,6 +29,9 @@ fn accum(add: bool) -> Accum {
 /// `c (m×n) (+)= a (m×k) · b (k×n)`.
 pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
     count(m, k, n);
+    if thin(n, k) {
+        return kernels::nn(c, a, b, m, k, n, add);
+    }
     let cm = MatMut::from_row_major_slice_mut(c, m, n);
     let am = MatRef::from_row_major_slice(a, m, k);
     let bm = MatRef::from_row_major_slice(b, k, n);
@@ -37,6 +41,9 @@ pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usiz
 /// `c (k×n) (+)= aᵀ · b`, with `a` (m×k) and `b` (m×n): the weight gradient xᵀ·dy.
 pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
     count(m, k, n);
+    if thin(n, k) || thin(k, n) {
+        return kernels::tn(c, a, b, m, k, n, add);
+    }
     let cm = MatMut::from_row_major_slice_mut(c, k, n);
     let am = MatRef::from_row_major_slice(a, m, k);
     let bm = MatRef::from_row_major_slice(b, m, n);
@@ -46,24 +53,31 @@ pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: u
 /// `c (m×k) (+)= a · bᵀ`, with `a` (m×n) and `b` (k×n): the input gradient dy·Wᵀ.
 pub fn gemm_nt<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, n: usize, k: usize, add: bool) {
     count(m, k, n);
+    if thin(k, n) {
+        return kernels::nt(c, a, b, m, n, k, add);
+    }
     let cm = MatMut::from_row_major_slice_mut(c, m, k);
     let am = MatRef::from_row_major_slice(a, m, n);
     let bm = MatRef::from_row_major_slice(b, k, n);
     matmul(cm, accum(add), am, bm.transpose(), T::ONE, Par::Seq);
 }
 
-/// Adds `bias` (n) to every row of `y` (rows × n).
-pub fn add_bias<T: Float>(y: &mut [T], bias: &[T]) {
-    simd::run(
-        #[inline(always)]
-        || {
-            for row in y.chunks_exact_mut(bias.len()) {
-                for (v, b) in row.iter_mut().zip(bias) {
-                    *v += *b;
-                }
-            }
-        },
-    )
+/// Makes `v` exactly `n` long, zeroed only when its length changes: buffers are reused from
+/// one minibatch to the next, and the matmuls overwrite them.
+pub(crate) fn fit<T: Float>(v: &mut Vec<T>, n: usize) {
+    if v.len() != n {
+        v.clear();
+        v.resize(n, T::ZERO);
+    }
+}
+
+/// `c (m×n) = bias + a (m×k) · b (k×n)`, the bias in every row.
+pub fn gemm_bias<T: Float>(c: &mut [T], a: &[T], b: &[T], bias: &[T], m: usize, k: usize) {
+    let n = bias.len();
+    for row in c.chunks_exact_mut(n) {
+        row.copy_from_slice(bias);
+    }
+    gemm(c, a, b, m, k, n, true);
 }
 
 /// `g[j] += Σ_rows dy[row, j]`.

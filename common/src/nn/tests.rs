@@ -50,28 +50,28 @@ fn mlp_grad_matches_finite_difference_f64() {
     let rows = 4;
     let mut x = random(rows * 5, &mut rng);
     let w = random(rows * 3, &mut rng);
-    let cache = mlp.forward(&p, x.clone(), rows);
+    let mut cache = MlpCache::default();
+    mlp.forward(&p, &x, rows, &mut cache);
     let mut g = vec![0.0; p.len()];
     let dx = mlp
-        .backward(&p, &mut g, &cache, w.clone(), true)
-        .expect("dx");
+        .backward(&p, &mut g, &x, &mut cache, &w, true)
+        .expect("dx")
+        .to_vec();
     let xs = x.clone();
+    let out = |q: &[f64], x: &[f64]| {
+        let mut c = MlpCache::default();
+        mlp.forward(q, x, rows, &mut c);
+        dot(c.output(), &w)
+    };
     check_grad(
         "mlp params",
         &mut p.clone(),
         &g,
-        &mut |q| dot(mlp.forward(q, xs.clone(), rows).output(), &w),
+        &mut |q| out(q, &xs),
         40,
         2,
     );
-    check_grad(
-        "mlp input",
-        &mut x,
-        &dx,
-        &mut |xx| dot(mlp.forward(&p, xx.to_vec(), rows).output(), &w),
-        20,
-        3,
-    );
+    check_grad("mlp input", &mut x, &dx, &mut |xx| out(&p, xx), 20, 3);
     p[0] += 0.0;
 }
 
@@ -87,11 +87,16 @@ fn gru_grad_matches_finite_difference_f64() {
     let rows = 3;
     let (m, h) = (random(rows * k, &mut rng), random(rows * k, &mut rng));
     let w = random(rows * k, &mut rng);
-    let (_, cache) = gru.forward(&p, m.clone(), h.clone(), rows);
+    let mut cache = GruCache::default();
+    gru.forward(&p, &m, &h, rows, &mut cache);
     let mut g = vec![0.0; p.len()];
-    let (dm, dh) = gru.backward(&p, &mut g, &cache, &w);
-    let f =
-        |q: &[f64], m: &[f64], h: &[f64]| dot(&gru.forward(q, m.to_vec(), h.to_vec(), rows).0, &w);
+    gru.backward(&p, &mut g, &m, &h, &mut cache, &w);
+    let (dm, dh) = (cache.dm().to_vec(), cache.dh().to_vec());
+    let f = |q: &[f64], m: &[f64], h: &[f64]| {
+        let mut c = GruCache::default();
+        gru.forward(q, m, h, rows, &mut c);
+        dot(c.output(), &w)
+    };
     check_grad(
         "gru params",
         &mut p.clone(),
@@ -147,12 +152,18 @@ fn propagation_grad_matches_finite_difference_f64() {
         .map(|n| random(n * rows * k, &mut rng))
         .collect();
     let loss = |q: &[f64], h: Vec<Vec<f64>>| -> f64 {
-        let (out, _) = prop.forward(q, &shape, h, rows);
-        out.iter().zip(&w).map(|(a, b)| dot(a, b)).sum()
+        let mut c = PropCache::default();
+        let h: Vec<&[f64]> = h.iter().map(Vec::as_slice).collect();
+        prop.forward(q, &shape, &h, rows, &mut c);
+        w.iter().enumerate().map(|(t, b)| dot(c.output(t), b)).sum()
     };
-    let (_, cache) = prop.forward(&p, &shape, h0.clone(), rows);
+    let mut cache = PropCache::default();
+    let h0s: Vec<&[f64]> = h0.iter().map(Vec::as_slice).collect();
+    prop.forward(&p, &shape, &h0s, rows, &mut cache);
     let mut g = vec![0.0; p.len()];
-    let dh0 = prop.backward(&p, &mut g, &shape, &cache, w.clone());
+    let ws: Vec<&[f64]> = w.iter().map(Vec::as_slice).collect();
+    prop.backward(&p, &mut g, &shape, &h0s, &mut cache, &ws);
+    let dh0: Vec<Vec<f64>> = (0..2).map(|t| cache.dh0(t).to_vec()).collect();
     check_grad(
         "propagation params",
         &mut p.clone(),

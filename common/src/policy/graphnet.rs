@@ -6,6 +6,7 @@
 //!   g_u, and each actuated joint u has its own linear map A_u (or its own k → 32 → 1 MLP).
 
 use crate::env::ObsLayout;
+use crate::nn::fit;
 use crate::nn::{Float, GraphShape, Linear, Mlp, MlpCache, ParamLayout, PropCache, Propagation};
 use crate::robot::{JointGraph, NodeType};
 
@@ -38,12 +39,22 @@ pub struct GraphNet {
     n_act: usize,
 }
 
+/// What the backward pass needs and its scratch; reused from minibatch to minibatch.
+#[derive(Clone, Debug, Default)]
 pub struct GraphCache<T> {
+    /// Per type: the zero-padded node observations, (nodes · rows) × type width.
+    x: Vec<Vec<T>>,
     enc: Vec<MlpCache<T>>,
     prop: PropCache<T>,
-    /// Final states per type.
-    h: Vec<Vec<T>>,
+    /// The shared head's input: the actuated nodes' final states, node-major.
+    head_x: Vec<T>,
+    /// The shared head's cache, or one per joint (MLP heads), or the linear heads' outputs.
     head: Vec<MlpCache<T>>,
+    lin_y: Vec<T>,
+    /// Gradients of the final states per type, and of one head's output column.
+    dh: Vec<Vec<T>>,
+    dcol: Vec<T>,
+    dx: Vec<T>,
     rows: usize,
 }
 
@@ -161,129 +172,157 @@ impl GraphNet {
         }
     }
 
-    /// Node `u`'s final-state block (rows × k) in the per-type states `h`.
-    fn block<'a, T>(&self, h: &'a [Vec<T>], u: usize, rows: usize) -> &'a [T] {
-        let (t, i) = (self.shape.node_type[u], self.shape.index_in_type[u]);
-        &h[t][i * rows * self.k..(i + 1) * rows * self.k]
-    }
-
-    /// μ (rows × n_act) from normalised flat observations (rows × obs_dim).
-    pub fn forward<T: Float>(&self, p: &[T], obs: &[T], rows: usize) -> (Vec<T>, GraphCache<T>) {
+    /// μ (rows × n_act, into `mu`) from normalised flat observations (rows × obs_dim).
+    pub fn forward<T: Float>(
+        &self,
+        p: &[T],
+        obs: &[T],
+        rows: usize,
+        c: &mut GraphCache<T>,
+        mu: &mut Vec<T>,
+    ) {
         let obs_dim = obs.len() / rows.max(1);
-        let mut x: Vec<Vec<T>> = (0..TYPES.len())
-            .map(|t| vec![T::ZERO; self.shape.n_per_type[t] * rows * self.type_width[t]])
-            .collect();
+        let n_types = TYPES.len();
+        c.rows = rows;
+        c.x.resize_with(n_types, Vec::new);
+        c.enc.resize_with(n_types, MlpCache::default);
+        for t in 0..n_types {
+            fit(
+                &mut c.x[t],
+                self.shape.n_per_type[t] * rows * self.type_width[t],
+            );
+        }
+        // Padding columns stay zero: `fit` zeroes a buffer whenever its shape changes.
         for (u, &(off, w)) in self.slices.iter().enumerate() {
             let (t, i) = (self.shape.node_type[u], self.shape.index_in_type[u]);
             let tw = self.type_width[t];
-            for b in 0..rows {
-                let dst = (i * rows + b) * tw;
-                x[t][dst..dst + w].copy_from_slice(&obs[b * obs_dim + off..b * obs_dim + off + w]);
+            let dst = c.x[t][i * rows * tw..(i + 1) * rows * tw].chunks_exact_mut(tw);
+            for (d, o) in dst.zip(obs.chunks_exact(obs_dim)) {
+                d[..w].copy_from_slice(&o[off..off + w]);
             }
         }
-        let enc: Vec<MlpCache<T>> = x
-            .into_iter()
-            .enumerate()
-            .map(|(t, xt)| self.encoders[t].forward(p, xt, self.shape.n_per_type[t] * rows))
-            .collect();
-        let h0 = enc.iter().map(|c| c.output().to_vec()).collect();
-        let (h, prop) = self.prop.forward(p, &self.shape, h0, rows);
-        let mut mu = vec![T::ZERO; rows * self.n_act];
-        let head = self.head_forward(p, &h, rows, &mut mu);
-        (
-            mu,
-            GraphCache {
-                enc,
-                prop,
-                h,
-                head,
-                rows,
-            },
-        )
+        for t in 0..n_types {
+            let n = self.shape.n_per_type[t] * rows;
+            self.encoders[t].forward(p, &c.x[t], n, &mut c.enc[t]);
+        }
+        let h0: Vec<&[T]> = c.enc.iter().map(MlpCache::output).collect();
+        self.prop.forward(p, &self.shape, &h0, rows, &mut c.prop);
+        fit(mu, rows * self.n_act);
+        self.head_forward(p, rows, c, mu);
     }
 
-    fn head_forward<T: Float>(
-        &self,
-        p: &[T],
-        h: &[Vec<T>],
-        rows: usize,
-        mu: &mut [T],
-    ) -> Vec<MlpCache<T>> {
+    /// Node `u`'s final states (rows × k).
+    fn final_block<'a, T>(&self, prop: &'a PropCache<T>, u: usize, rows: usize) -> &'a [T] {
+        let b = prop.output(self.shape.node_type[u]);
+        let i = self.shape.index_in_type[u];
+        &b[i * rows * self.k..(i + 1) * rows * self.k]
+    }
+
+    fn head_forward<T: Float>(&self, p: &[T], rows: usize, c: &mut GraphCache<T>, mu: &mut [T]) {
         let n_act = self.n_act;
-        match &self.head {
-            Head::Shared(mlp) => {
-                let x: Vec<T> = self
-                    .actuated
-                    .iter()
-                    .flat_map(|&(u, _)| self.block(h, u, rows).iter().copied())
-                    .collect();
-                let c = mlp.forward(p, x, self.actuated.len() * rows);
-                for (i, &(_, a)) in self.actuated.iter().enumerate() {
-                    for b in 0..rows {
-                        mu[b * n_act + a] = c.output()[i * rows + b];
-                    }
-                }
-                vec![c]
-            }
-            Head::PerJointLinear(lins) => {
-                for (lin, &(u, a)) in lins.iter().zip(&self.actuated) {
-                    let y = lin.forward(p, self.block(h, u, rows), rows);
-                    for b in 0..rows {
-                        mu[b * n_act + a] = y[b];
-                    }
-                }
-                vec![]
-            }
-            Head::PerJointMlp(mlps) => mlps
-                .iter()
-                .zip(&self.actuated)
-                .map(|(mlp, &(u, a))| {
-                    let c = mlp.forward(p, self.block(h, u, rows).to_vec(), rows);
-                    for b in 0..rows {
-                        mu[b * n_act + a] = c.output()[b];
-                    }
-                    c
-                })
-                .collect(),
-        }
-    }
-
-    /// Accumulates parameter gradients for dμ (rows × n_act).
-    pub fn backward<T: Float>(&self, p: &[T], g: &mut [T], c: &GraphCache<T>, dmu: &[T]) {
-        let (rows, k, n_act) = (c.rows, self.k, self.n_act);
-        let mut dh: Vec<Vec<T>> = c.h.iter().map(|x| vec![T::ZERO; x.len()]).collect();
-        let add_block = |dh: &mut Vec<Vec<T>>, u: usize, d: &[T]| {
-            let (t, i) = (self.shape.node_type[u], self.shape.index_in_type[u]);
-            for (a, b) in dh[t][i * rows * k..(i + 1) * rows * k].iter_mut().zip(d) {
-                *a += *b;
+        let scatter = |mu: &mut [T], a: usize, col: &[T]| {
+            for (row, v) in mu.chunks_exact_mut(n_act).zip(col) {
+                row[a] = *v;
             }
         };
-        let dcol = |a: usize| -> Vec<T> { (0..rows).map(|b| dmu[b * n_act + a]).collect() };
         match &self.head {
             Head::Shared(mlp) => {
-                let dy: Vec<T> = self.actuated.iter().flat_map(|&(_, a)| dcol(a)).collect();
-                let dx = mlp.backward(p, g, &c.head[0], dy, true).expect("dx");
-                for (i, &(u, _)) in self.actuated.iter().enumerate() {
-                    add_block(&mut dh, u, &dx[i * rows * k..(i + 1) * rows * k]);
+                c.head_x.clear();
+                for &(u, _) in &self.actuated {
+                    c.head_x
+                        .extend_from_slice(self.final_block(&c.prop, u, rows));
+                }
+                c.head.resize_with(1, MlpCache::default);
+                mlp.forward(p, &c.head_x, self.actuated.len() * rows, &mut c.head[0]);
+                let out = c.head[0].output();
+                for (i, &(_, a)) in self.actuated.iter().enumerate() {
+                    scatter(mu, a, &out[i * rows..(i + 1) * rows]);
                 }
             }
             Head::PerJointLinear(lins) => {
                 for (lin, &(u, a)) in lins.iter().zip(&self.actuated) {
-                    let x = self.block(&c.h, u, rows);
-                    let dx = lin.backward(p, g, x, &dcol(a), rows, true).expect("dx");
-                    add_block(&mut dh, u, &dx);
+                    lin.forward(p, self.final_block(&c.prop, u, rows), rows, &mut c.lin_y);
+                    scatter(mu, a, &c.lin_y);
                 }
             }
             Head::PerJointMlp(mlps) => {
-                for ((mlp, &(u, a)), hc) in mlps.iter().zip(&self.actuated).zip(&c.head) {
-                    let dx = mlp.backward(p, g, hc, dcol(a), true).expect("dx");
-                    add_block(&mut dh, u, &dx);
+                c.head.resize_with(mlps.len(), MlpCache::default);
+                for ((mlp, &(u, a)), hc) in mlps.iter().zip(&self.actuated).zip(&mut c.head) {
+                    mlp.forward(p, self.final_block(&c.prop, u, rows), rows, hc);
+                    scatter(mu, a, hc.output());
                 }
             }
         }
-        let dh0 = self.prop.backward(p, g, &self.shape, &c.prop, dh);
-        for (t, d) in dh0.into_iter().enumerate() {
-            self.encoders[t].backward(p, g, &c.enc[t], d, false);
+    }
+
+    /// Accumulates parameter gradients for dμ (rows × n_act) after a forward into `c`.
+    pub fn backward<T: Float>(&self, p: &[T], g: &mut [T], c: &mut GraphCache<T>, dmu: &[T]) {
+        let (rows, n_act) = (c.rows, self.n_act);
+        let n_types = TYPES.len();
+        c.dh.resize_with(n_types, Vec::new);
+        for t in 0..n_types {
+            fit(&mut c.dh[t], c.prop.output(t).len());
+            c.dh[t].fill(T::ZERO);
+        }
+        let GraphCache {
+            prop,
+            head_x,
+            head,
+            dh,
+            dcol,
+            ..
+        } = c;
+        let block_of = |t_i: (usize, usize)| t_i.1 * rows * self.k..(t_i.1 + 1) * rows * self.k;
+        let node = |u: usize| (self.shape.node_type[u], self.shape.index_in_type[u]);
+        let add_block = |dh: &mut [Vec<T>], u: usize, d: &[T]| {
+            let (t, i) = node(u);
+            for (a, b) in dh[t][block_of((t, i))].iter_mut().zip(d) {
+                *a += *b;
+            }
+        };
+        let gather_col = |dcol: &mut Vec<T>, a: usize| {
+            dcol.clear();
+            dcol.extend(dmu.chunks_exact(n_act).map(|row| row[a]));
+        };
+        match &self.head {
+            Head::Shared(mlp) => {
+                dcol.clear();
+                for &(_, a) in &self.actuated {
+                    dcol.extend(dmu.chunks_exact(n_act).map(|row| row[a]));
+                }
+                let dx = mlp.backward(p, g, head_x, &mut head[0], dcol, true);
+                let dx = dx.expect("dx");
+                let bk = rows * self.k;
+                for (i, &(u, _)) in self.actuated.iter().enumerate() {
+                    add_block(dh, u, &dx[i * bk..(i + 1) * bk]);
+                }
+            }
+            Head::PerJointLinear(lins) => {
+                for (lin, &(u, a)) in lins.iter().zip(&self.actuated) {
+                    gather_col(dcol, a);
+                    let (t, _) = node(u);
+                    let x = &prop.output(t)[block_of(node(u))];
+                    lin.backward(p, g, x, dcol, rows, Some(&mut c.dx));
+                    add_block(dh, u, &c.dx);
+                }
+            }
+            Head::PerJointMlp(mlps) => {
+                for ((mlp, &(u, a)), hc) in mlps.iter().zip(&self.actuated).zip(head.iter_mut()) {
+                    gather_col(dcol, a);
+                    let (t, _) = node(u);
+                    let x = &prop.output(t)[block_of(node(u))];
+                    let dx = mlp.backward(p, g, x, hc, dcol, true).expect("dx");
+                    add_block(dh, u, dx);
+                }
+            }
+        }
+        let dh_final: Vec<&[T]> = dh.iter().map(Vec::as_slice).collect();
+        {
+            let h0: Vec<&[T]> = c.enc.iter().map(MlpCache::output).collect();
+            self.prop.backward(p, g, &self.shape, &h0, prop, &dh_final);
+        }
+        for t in 0..n_types {
+            self.encoders[t].backward(p, g, &c.x[t], &mut c.enc[t], prop.dh0(t), false);
         }
     }
 }

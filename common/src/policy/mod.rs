@@ -124,7 +124,8 @@ pub struct Policy {
     pub n_act: usize,
 }
 
-/// A training forward pass: means, values and what backward needs.
+/// A training forward pass: means, values and what backward needs. One `Forward` (from
+/// [`Policy::new_forward`]) serves minibatch after minibatch without allocating.
 pub struct Forward<T> {
     pub mu: Vec<T>,
     pub value: Vec<T>,
@@ -134,7 +135,7 @@ pub struct Forward<T> {
 
 enum BodyCache<T> {
     Mlp(MlpCache<T>),
-    Graph(GraphCache<T>),
+    Graph(Box<GraphCache<T>>),
 }
 
 /// Inference runs in chunks of this many rows (the last one zero-padded), so every matmul has
@@ -229,66 +230,98 @@ impl Policy {
         self.log_std
     }
 
+    /// An empty forward pass to run [`Policy::forward_into`] into.
+    pub fn new_forward<T: Float>(&self) -> Forward<T> {
+        Forward {
+            mu: Vec::new(),
+            value: Vec::new(),
+            body: self.new_body_cache(),
+            vcache: MlpCache::default(),
+        }
+    }
+
+    fn new_body_cache<T: Float>(&self) -> BodyCache<T> {
+        match &self.body {
+            Body::Mlp(_) => BodyCache::Mlp(MlpCache::default()),
+            Body::Graph(_) => BodyCache::Graph(Box::default()),
+        }
+    }
+
     /// Training forward over `rows` normalised observations.
     pub fn forward<T: Float>(&self, p: &[T], obs: &[T], rows: usize) -> Forward<T> {
-        let (mu, body) = self.body_forward(p, obs, rows);
-        let vcache = self.value.forward(p, obs.to_vec(), rows);
-        Forward {
-            mu,
-            value: vcache.output().to_vec(),
-            body,
-            vcache,
+        let mut f = self.new_forward();
+        self.forward_into(p, obs, rows, &mut f);
+        f
+    }
+
+    /// [`Policy::forward`] into the buffers of an earlier forward pass.
+    pub fn forward_into<T: Float>(&self, p: &[T], obs: &[T], rows: usize, f: &mut Forward<T>) {
+        self.body_forward(p, obs, rows, &mut f.body, &mut f.mu);
+        self.value.forward(p, obs, rows, &mut f.vcache);
+        f.value.clear();
+        f.value.extend_from_slice(f.vcache.output());
+    }
+
+    fn body_forward<T: Float>(
+        &self,
+        p: &[T],
+        obs: &[T],
+        rows: usize,
+        cache: &mut BodyCache<T>,
+        mu: &mut Vec<T>,
+    ) {
+        match (&self.body, cache) {
+            (Body::Mlp(m), BodyCache::Mlp(c)) => {
+                m.forward(p, obs, rows, c);
+                mu.clear();
+                mu.extend_from_slice(c.output());
+            }
+            (Body::Graph(g), BodyCache::Graph(c)) => g.forward(p, obs, rows, c, mu),
+            _ => unreachable!("cache from another body"),
         }
     }
 
-    fn body_forward<T: Float>(&self, p: &[T], obs: &[T], rows: usize) -> (Vec<T>, BodyCache<T>) {
-        match &self.body {
-            Body::Mlp(m) => {
-                let c = m.forward(p, obs.to_vec(), rows);
-                (c.output().to_vec(), BodyCache::Mlp(c))
-            }
-            Body::Graph(g) => {
-                let (mu, c) = g.forward(p, obs, rows);
-                (mu, BodyCache::Graph(c))
-            }
-        }
-    }
-
-    /// Accumulates into `g` the gradients for dμ (rows × n_act) and dV (rows). The log-std
-    /// gradient is the caller's, since it does not flow through the body.
+    /// Accumulates into `g` the gradients for dμ (rows × n_act) and dV (rows), after a
+    /// forward of `obs` into `f`. The log-std gradient is the caller's, since it does not flow
+    /// through the body.
     pub fn backward<T: Float>(
         &self,
         p: &[T],
         g: &mut [T],
-        f: &Forward<T>,
+        f: &mut Forward<T>,
+        obs: &[T],
         dmu: &[T],
-        dvalue: Vec<T>,
+        dvalue: &[T],
     ) {
-        match (&self.body, &f.body) {
+        match (&self.body, &mut f.body) {
             (Body::Mlp(m), BodyCache::Mlp(c)) => {
-                m.backward(p, g, c, dmu.to_vec(), false);
+                m.backward(p, g, obs, c, dmu, false);
             }
             (Body::Graph(net), BodyCache::Graph(c)) => net.backward(p, g, c, dmu),
             _ => unreachable!("cache from another body"),
         }
-        self.value.backward(p, g, &f.vcache, dvalue, false);
+        self.value.backward(p, g, obs, &mut f.vcache, dvalue, false);
     }
 
     /// Values of `rows` normalised observations (learner side; not batch-invariant).
     pub fn values(&self, p: &[f32], obs: &[f32], rows: usize) -> Vec<f32> {
-        self.value.forward(p, obs.to_vec(), rows).output().to_vec()
+        let mut c = MlpCache::default();
+        self.value.forward(p, obs, rows, &mut c);
+        c.output().to_vec()
     }
 
     /// The deterministic mean action, bitwise independent of how rows are batched.
     pub fn mean(&self, p: &[f32], obs: &[f32], rows: usize) -> Vec<f32> {
         let mut out = Vec::with_capacity(rows * self.n_act);
         let mut chunk = vec![0.0f32; INFER_ROWS * self.obs_dim];
+        let mut cache = self.new_body_cache();
+        let mut mu = Vec::new();
         for start in (0..rows).step_by(INFER_ROWS) {
             let n = INFER_ROWS.min(rows - start);
             chunk.fill(0.0);
             chunk[..n * self.obs_dim]
                 .copy_from_slice(&obs[start * self.obs_dim..(start + n) * self.obs_dim]);
-            let (mu, _) = self.body_forward(p, &chunk, INFER_ROWS);
+            self.body_forward(p, &chunk, INFER_ROWS, &mut cache, &mut mu);
             out.extend_from_slice(&mu[..n * self.n_act]);
         }
         out

@@ -43,7 +43,7 @@ fn loss_grad(
     ret: &[f64],
     rows: usize,
 ) -> Vec<f64> {
-    let f = pol.forward(p, obs, rows);
+    let mut f = pol.forward(p, obs, rows);
     let n = pol.n_act;
     let ls = pol.log_std(p).to_vec();
     let mut dmu = vec![0.0; rows * n];
@@ -61,7 +61,7 @@ fn loss_grad(
     }
     let dv: Vec<f64> = (0..rows).map(|b| 2.0 * (f.value[b] - ret[b])).collect();
     let mut g = vec![0.0; p.len()];
-    pol.backward(p, &mut g, &f, &dmu, dv);
+    pol.backward(p, &mut g, &mut f, obs, &dmu, &dv);
     let off = pol.log_std_offset();
     for (i, d) in dls.iter().enumerate() {
         g[off + i] += d;
