@@ -41,9 +41,6 @@ pub fn gemm<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usiz
 /// `c (k×n) (+)= aᵀ · b`, with `a` (m×k) and `b` (m×n): the weight gradient xᵀ·dy.
 pub fn gemm_tn<T: Float>(c: &mut [T], a: &[T], b: &[T], m: usize, k: usize, n: usize, add: bool) {
     count(m, k, n);
-    if thin(n, k) || thin(k, n) {
-        return kernels::tn(c, a, b, m, k, n, add);
-    }
     let cm = MatMut::from_row_major_slice_mut(c, k, n);
     let am = MatRef::from_row_major_slice(a, m, k);
     let bm = MatRef::from_row_major_slice(b, m, n);
