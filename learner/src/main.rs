@@ -163,14 +163,21 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
-    /// Microseconds per 0.01 s physics substep and env steps per second, on one thread.
+    /// Microseconds per 0.01 s physics substep (the env step, and the physics alone) and env
+    /// steps per second, on one thread.
     Sim {
-        /// Env steps per repeat.
-        #[arg(long, default_value_t = 4000)]
+        /// Env steps per repeat, at least.
+        #[arg(long, default_value_t = 1000)]
         steps: usize,
-        /// Repeats; the median is reported.
+        /// Repeats; the median and the minimum are reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Seconds per repeat, at least (0: just --steps, and one physics rollout).
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+        /// Physics substeps per rollout from the initial state, random controls held for 5.
+        #[arg(long, default_value_t = 20_000)]
+        substeps: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -297,9 +304,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 BenchWhat::Sim {
                     steps,
                     repeats,
+                    seconds,
+                    substeps,
                     json,
                 },
-        } => bench::sim(steps, repeats, json),
+        } => bench::sim(
+            bench::SimBench {
+                steps,
+                repeats,
+                seconds,
+                substeps,
+            },
+            json,
+        ),
         Command::Bench {
             what: BenchWhat::Policy { json },
         } => bench::policy(json),

@@ -48,18 +48,40 @@ fn same_seed_same_trajectory_in_two_processes() {
 
 #[test]
 fn bench_sim_smoke() {
-    let out = learner(&["bench", "sim", "--steps", "50", "--repeats", "1", "--json"]);
+    let out = learner(&[
+        "bench",
+        "sim",
+        "--steps",
+        "50",
+        "--repeats",
+        "2",
+        "--seconds",
+        "0",
+        "--substeps",
+        "500",
+        "--json",
+    ]);
     assert_ok(&out, "bench sim");
     let j = last_json(&out);
     for env in ["pr2", "centipede"] {
+        let positive = |key: &str| j[env][key].as_f64().is_some_and(|x| x > 0.0);
+        for key in [
+            "us_per_substep",
+            "us_per_substep_min",
+            "physics_us_per_substep",
+            "physics_us_per_substep_median",
+            "steps_per_s",
+        ] {
+            assert!(positive(key), "{env}.{key}: {j}");
+        }
+        let f = |key: &str| j[env][key].as_f64().unwrap_or(f64::NAN);
+        assert!(f("us_per_substep_min") <= f("us_per_substep"), "{j}");
         assert!(
-            j[env]["us_per_substep"].as_f64().is_some_and(|x| x > 0.0),
+            f("physics_us_per_substep") <= f("physics_us_per_substep_median"),
             "{j}"
         );
-        assert!(
-            j[env]["steps_per_s"].as_f64().is_some_and(|x| x > 0.0),
-            "{j}"
-        );
+        assert_eq!(j[env]["steps"], 50, "{j}");
+        assert_eq!(j[env]["physics_substeps_per_rollout"], 500, "{j}");
     }
 }
 
@@ -73,8 +95,21 @@ fn unknown_env_is_a_one_line_error() {
 
 #[test]
 fn bad_bench_arguments_are_errors_not_panics() {
-    let out = learner(&["bench", "sim", "--steps", "0"]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim(), "error: --steps must be at least 1");
+    for (args, message) in [
+        ("--steps=0", "error: --steps must be at least 1"),
+        ("--substeps=0", "error: --substeps must be at least 1"),
+        (
+            "--seconds=-1",
+            "error: --seconds must be a number of seconds, at least 0",
+        ),
+        (
+            "--seconds=inf",
+            "error: --seconds must be a number of seconds, at least 0",
+        ),
+    ] {
+        let out = learner(&["bench", "sim", args]);
+        assert_eq!(out.status.code(), Some(2), "{args}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim(), message, "{args}");
+    }
 }

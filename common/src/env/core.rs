@@ -76,11 +76,9 @@ impl Core {
     /// steps. Returns false if the physics diverged.
     pub fn advance(&mut self, action: &[f32]) -> bool {
         for (i, a) in action.iter().enumerate() {
-            let c = a.clamp(self.low[i], self.high[i]);
-            self.clipped[i] = c;
-            let act = &self.robot.model.actuators[i];
-            self.torques[self.robot.actuator_hinge[i]] = act.gear as f32 * c;
+            self.clipped[i] = a.clamp(self.low[i], self.high[i]);
         }
+        self.robot.motor_torques(&self.clipped, &mut self.torques);
         self.sim.set_torques(&self.torques);
         for _ in 0..self.frame_skip {
             self.sim.step();
@@ -158,6 +156,9 @@ macro_rules! env_common {
         }
         fn robot(&self) -> &crate::robot::Robot {
             &self.core.robot
+        }
+        fn sim_settings(&self) -> crate::robot::SimSettings {
+            self.core.settings
         }
     };
 }

@@ -117,6 +117,8 @@ pub trait Env: Send {
     fn link_poses(&self, out: &mut Vec<Pose3>);
     /// The robot being simulated.
     fn robot(&self) -> &crate::robot::Robot;
+    /// The physics settings its [`crate::robot::Sim`] is built with.
+    fn sim_settings(&self) -> crate::robot::SimSettings;
     /// A point the task aims at, shown in recordings (the pr2 target).
     fn target(&self) -> Option<[f32; 3]> {
         None

@@ -112,6 +112,22 @@ impl Robot {
             .expect("the built-in centipede.xml is valid")
     }
 
+    /// MuJoCo's `<motor>`: the generalized torque of each hinge (N·m, [`Robot::hinges`] order)
+    /// for controls `ctrl` (actuator order, already clipped): gear × control on the driven
+    /// hinge, 0 on hinges without a motor.
+    pub fn motor_torques(&self, ctrl: &[f32], torques: &mut [f32]) {
+        torques.fill(0.0);
+        for ((act, &h), &c) in self
+            .model
+            .actuators
+            .iter()
+            .zip(&self.actuator_hinge)
+            .zip(ctrl)
+        {
+            torques[h] += act.gear as f32 * c;
+        }
+    }
+
     /// The rest pose: every hinge at the point of its range nearest 0 (so CentipedeSix's
     /// ankles start at 30°; NerveNet's XML starts them at 0, outside their range).
     pub fn rest_q(&self) -> Vec<f64> {

@@ -7,7 +7,7 @@ mod train;
 
 pub use ipc::ipc;
 pub use policy::policy;
-pub use sim::sim;
+pub use sim::{SimBench, sim};
 pub use train::train;
 
 /// The median of `xs` (the upper one of an even count).
