@@ -58,8 +58,6 @@ pub struct Sim {
     hinge_parent: Vec<Option<RigidBodyHandle>>,
     /// Multibody link id of each hinge's child link.
     hinge_link_id: Vec<usize>,
-    /// Joint limits per hinge, radians.
-    hinge_range: Vec<Option<[f32; 2]>>,
     multibody: MultibodyIndex,
     /// Generalized torque per hinge, N·m, re-applied along the moving axes every step.
     torques: Vec<f32>,
@@ -231,11 +229,6 @@ impl Sim {
             hinge_anchor,
             hinge_parent,
             hinge_link_id: vec![0; robot.hinges.len()],
-            hinge_range: robot
-                .hinges
-                .iter()
-                .map(|&j| model.joints[j].range.map(|r| r.map(|x| x as f32)))
-                .collect(),
             multibody: root.multibody,
             torques: vec![0.0; robot.hinges.len()],
             floor,
@@ -349,50 +342,7 @@ impl Sim {
                 self.world.bodies[parent].add_torque(-t, false);
             }
         }
-        self.speculative_limits();
         self.world.step();
-    }
-
-    /// Stops each hinge exactly at its limit instead of letting it pass.
-    ///
-    /// rapier enables a multibody limit only once the joint is already past it, so at one
-    /// solver iteration a fast joint overshoots by about ω·dt and is pushed back over several
-    /// steps. Here, before the step, a hinge that would cross its limit within dt gets the
-    /// generalized impulse λ·e_h that makes it arrive exactly there, through the augmented
-    /// mass matrix of the last step (which already holds armature and implicit damping):
-    /// Δv = λ·M⁻¹e_h with λ = (v_target − v_h) / (M⁻¹)_hh. rapier's own limits remain as a
-    /// backstop.
-    fn speculative_limits(&mut self) {
-        let dt = self.world.integration_parameters.dt;
-        for h in 0..self.hinge_range.len() {
-            let Some([lo, hi]) = self.hinge_range[h] else {
-                continue;
-            };
-            let (q, dof) = (self.q(h), self.hinge_dof[h]);
-            let mb = self.multibody_mut();
-            let ndofs = mb.ndofs();
-            let v = mb.generalized_velocity()[dof];
-            let next = q + v * dt;
-            let target = if next > hi && v > 0.0 {
-                ((hi - q) / dt).max(0.0)
-            } else if next < lo && v < 0.0 {
-                ((lo - q) / dt).min(0.0)
-            } else {
-                continue;
-            };
-            let lu = mb.inv_augmented_mass();
-            if lu.l().nrows() != ndofs {
-                continue; // no step has factorised the mass matrix yet
-            }
-            let mut col = rapier3d::na::DVector::<f32>::zeros(ndofs);
-            col[dof] = 1.0;
-            if !lu.solve_mut(&mut col) || col[dof] <= 0.0 {
-                continue;
-            }
-            let lambda = (target - v) / col[dof];
-            let mut vel = mb.generalized_velocity_mut();
-            vel.axpy(lambda, &col, 1.0);
-        }
     }
 
     /// Hinge angle, radians.
