@@ -1,5 +1,6 @@
-//! What `train` reports, as types every reader shares: [`MetricsRow`], one row of a run's
-//! `metrics.csv`, and [`TrainSummary`], the JSON line `train --json` ends with.
+//! What `train` and `eval` report, as types every reader shares: [`MetricsRow`], one row of a
+//! run's `metrics.csv`, [`TrainSummary`], the JSON line `train --json` ends with, and
+//! [`EvalSummary`], the one `eval --json` prints.
 //!
 //! `metrics.csv` is written and read by column name through serde, so renaming a field
 //! changes the header that readers look up: a reader that still wants the old name fails on
@@ -173,6 +174,14 @@ pub struct TrainSummary {
     pub run_dir: PathBuf,
     /// The checkpoint of the last iteration.
     pub checkpoint: PathBuf,
+    /// The git revision of the binary that trained (`crate::REVISION`); `unknown` in the
+    /// summaries of binaries from before it was reported.
+    #[serde(default = "unknown")]
+    pub revision: String,
+}
+
+fn unknown() -> String {
+    "unknown".into()
 }
 
 impl TrainSummary {
@@ -184,6 +193,39 @@ impl TrainSummary {
             .find(|l| l.trim_start().starts_with('{'))
             .ok_or_else(|| MetricsError::Summary("no JSON line on stdout".into()))?;
         serde_json::from_str(line).map_err(|e| MetricsError::Summary(e.to_string()))
+    }
+}
+
+/// The JSON line `eval --json` prints: returns and lengths over the evaluation episodes, and
+/// the task's measure.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub checkpoint: PathBuf,
+    pub episodes: usize,
+    pub mean_return: f64,
+    /// Population standard deviation of the episodes' returns.
+    pub std_return: f64,
+    /// Mean episode length, steps.
+    pub mean_length: f64,
+    /// pr2: mean distance from the end point to the target at the episode's end, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_final_distance: Option<f64>,
+    /// pr2: share of episodes that end within 0.05 m of the target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_rate: Option<f64>,
+    /// centipede: mean forward speed over the episode, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_forward_speed: Option<f64>,
+}
+
+impl EvalSummary {
+    /// The task's measure by its name (`mean_final_distance` or `mean_forward_speed`).
+    pub fn metric(&self, name: &str) -> Option<f64> {
+        match name {
+            "mean_final_distance" => self.mean_final_distance,
+            "mean_forward_speed" => self.mean_forward_speed,
+            _ => None,
+        }
     }
 }
 
@@ -293,11 +335,19 @@ mod tests {
             interrupted: false,
             run_dir: "runs/a".into(),
             checkpoint: "runs/a/checkpoints/ckpt-000002.safetensors".into(),
+            revision: "0123abc".into(),
         };
         let line = serde_json::to_string(&s).expect("serialises");
         assert!(line.contains("\"mean_return\":null"), "{line}");
         let stdout = format!("progress\n{line}\n");
         assert_eq!(TrainSummary::from_stdout(&stdout).expect("reads back"), s);
         assert!(TrainSummary::from_stdout("{\"steps\": 1}").is_err());
+        // A summary of a binary from before the revision was reported reads as `unknown`.
+        let old = line.replace(",\"revision\":\"0123abc\"", "");
+        assert_ne!(old, line);
+        assert_eq!(
+            TrainSummary::from_stdout(&old).expect("reads").revision,
+            "unknown"
+        );
     }
 }

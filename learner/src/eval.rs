@@ -4,10 +4,10 @@ use crate::run::RunFile;
 use anyhow::Context;
 use ganglion_common::checkpoint;
 use ganglion_common::env::EnvKind;
+use ganglion_common::metrics::EvalSummary;
 use ganglion_common::policy::Policy;
 use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
 use ganglion_common::rng::derive_seed;
-use serde_json::json;
 use std::path::Path;
 
 /// Stream key of evaluation episode seeds, distinct from every training stream.
@@ -169,24 +169,23 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
     let (mr, sr) = mean_std(eps.iter().map(|e| e.ret));
     let (ml, _) = mean_std(eps.iter().map(|e| e.len as f64));
     let (mm, _) = mean_std(eps.iter().map(|e| e.metric));
-    let mut j = json!({
-        "checkpoint": path.display().to_string(),
-        "episodes": eps.len(),
-        "mean_return": mr,
-        "std_return": sr,
-        "mean_length": ml,
-    });
-    match kind {
-        EnvKind::Pr2 => {
-            let success =
-                eps.iter().filter(|e| e.metric < SUCCESS_M).count() as f64 / eps.len() as f64;
-            j["mean_final_distance"] = json!(mm);
-            j["success_rate"] = json!(success);
-        }
-        EnvKind::Centipede => j["mean_forward_speed"] = json!(mm),
-    }
+    let success = eps.iter().filter(|e| e.metric < SUCCESS_M).count() as f64 / eps.len() as f64;
+    let pr2 = kind == EnvKind::Pr2;
+    let j = EvalSummary {
+        checkpoint: path.to_path_buf(),
+        episodes: eps.len(),
+        mean_return: mr,
+        std_return: sr,
+        mean_length: ml,
+        mean_final_distance: pr2.then_some(mm),
+        success_rate: pr2.then_some(success),
+        mean_forward_speed: (!pr2).then_some(mm),
+    };
     if as_json {
-        println!("{j}");
+        match serde_json::to_string(&j) {
+            Ok(line) => println!("{line}"),
+            Err(e) => eprintln!("error: eval summary: {e}"),
+        }
         return;
     }
     println!(
@@ -194,10 +193,9 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
         eps.len()
     );
     match kind {
-        EnvKind::Pr2 => println!(
-            "mean final distance {mm:.4} m, success rate (< {SUCCESS_M} m) {:.2}",
-            j["success_rate"]
-        ),
+        EnvKind::Pr2 => {
+            println!("mean final distance {mm:.4} m, success rate (< {SUCCESS_M} m) {success:.2}")
+        }
         EnvKind::Centipede => println!("mean forward speed {mm:.3} m/s"),
     }
 }

@@ -5,8 +5,6 @@
 
 mod bench;
 mod config;
-// Sweeps record the machine's other load per run with it (issue 14).
-#[allow(dead_code)]
 mod cpu;
 mod describe;
 mod eval;
@@ -32,12 +30,25 @@ use train_args::{Flag, TrainArgs};
 #[derive(Parser)]
 #[command(
     name = "ganglion-learner",
-    version,
+    version = version_line(),
     about = "Train, inspect and benchmark structured robot policies"
 )]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--version`'s line: the version and the git revision the binary was built from, which
+/// `experiment` reads from the binaries it pins ("0.1.0 (revision <hash>)").
+fn version_line() -> &'static str {
+    static LINE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    LINE.get_or_init(|| {
+        format!(
+            "{} (revision {})",
+            ganglion_common::VERSION,
+            ganglion_common::REVISION
+        )
+    })
 }
 
 #[derive(Subcommand)]

@@ -292,6 +292,7 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
         interrupted,
         run_dir: s.dir.clone(),
         checkpoint: last_ckpt.clone(),
+        revision: ganglion_common::REVISION.to_string(),
     };
     if json {
         println!("{}", serde_json::to_string(&summary)?);

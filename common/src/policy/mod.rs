@@ -95,7 +95,7 @@ pub struct PolicySpec {
 }
 
 /// Exact parameter counts by component.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ParamCounts {
     pub total: usize,
     pub policy_total: usize,

@@ -2,7 +2,7 @@
 //! two actor processes, on the same work (pr2, individual k=4, 8 envs in total). Recording is
 //! off, so the figures show what processes and IPC cost; `--record` costs are measured apart.
 
-use crate::experiment::children_cpu_s;
+use crate::cpu::own_and_children_cpu_s as children_cpu_s;
 use anyhow::Context;
 use ganglion_common::metrics::TrainSummary;
 use serde_json::json;

@@ -76,7 +76,7 @@ pub fn short(v: f64) -> String {
 /// How an axis writes its ticks.
 pub type Ticks<'a> = &'a dyn Fn(&f64) -> String;
 
-/// Mean lines with a shaded min–max band per series.
+/// Mean lines with a shaded band (each point's low to high) per series.
 pub fn lines(
     path: &Path,
     title: &str,
@@ -138,6 +138,79 @@ pub fn lines(
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     root.present()
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Means joined by lines, with a vertical error bar from low to high at each point; the series
+/// are shifted apart along x by a little so their bars do not hide each other.
+pub fn error_bars(
+    path: &Path,
+    title: &str,
+    (x_label, x_ticks): (&str, Ticks),
+    y_label: &str,
+    series: &[Series],
+) -> anyhow::Result<()> {
+    font()?;
+    let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: {e}", path.display());
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let (x0, x1, y0, y1) = bounds(series);
+    let pad = 0.1 * (x1 - x0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0 - pad..x1 + pad, y0..y1)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_label_formatter(x_ticks)
+        .y_label_formatter(&|y| short(*y))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(&e))?;
+    let n = series.len() as f64;
+    for (i, s) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let dx = (i as f64 - (n - 1.0) / 2.0) * 0.04 * (x1 - x0).max(1.0);
+        let pts: Vec<(f64, f64, f64, f64)> =
+            s.points.iter().map(|p| (p.0 + dx, p.1, p.2, p.3)).collect();
+        chart
+            .draw_series(
+                pts.iter()
+                    .filter(|p| p.2.is_finite() && p.3.is_finite())
+                    .map(|p| ErrorBar::new_vertical(p.0, p.2, p.1, p.3, color.stroke_width(2), 8)),
+            )
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
+            )
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(1),
+            ))
+            .map_err(|e| err(&e))?
+            .label(&s.label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
     Ok(())
 }
 

@@ -1,0 +1,346 @@
+//! The paper's claims C1–C4 judged on a sweep's runs, by the three-valued rule of `stats`,
+//! which the report states before any result.
+
+use super::record::RunResult;
+use super::report::{By, Task};
+use super::stats::{Better, Comparison, compare, summary, welch};
+use super::tables::{decimals, ks, minutes, pm, values};
+use std::fmt::Write as _;
+
+/// A claim's verdict.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Verdict {
+    Holds,
+    DoesNotHold,
+    Inconclusive,
+    /// The sweep lacks the runs it needs (named).
+    NotTested(String),
+}
+
+impl Verdict {
+    fn word(&self) -> String {
+        match self {
+            Verdict::Holds => "**holds**".into(),
+            Verdict::DoesNotHold => "**does not hold**".into(),
+            Verdict::Inconclusive => "**inconclusive**".into(),
+            Verdict::NotTested(needs) => format!("**not tested** (needs {needs})"),
+        }
+    }
+}
+
+/// The rule, printed before the results.
+pub fn rule(task: Task) -> String {
+    let (margin, dir) = match task.better {
+        Better::Lower => (task.margin, "higher"),
+        Better::Higher => (task.margin, "lower"),
+    };
+    format!(
+        "## Verdict rule (fixed before any result was seen)\n\n\
+Each comparison takes the final `{m}` of every seed of two (variant, k) cells, X against Y.\n\n\
+- X is **worse** than Y when X's mean is {pct:.0} % or more {dir} than Y's mean (the margin) **and** a one-sided Welch t-test of \"X is worse than Y\" gives p < 0.05.\n\
+- X is **not worse** than Y when the 95 % Welch confidence interval of the difference X − Y lies entirely on the good side of the margin.\n\
+- Anything else is **inconclusive**: too few seeds or too much spread to tell (one seed is always inconclusive).\n\n\
+Each claim then **holds**, **does not hold** or is **inconclusive**:\n\n\
+- **C1** NerveNet degrades at low k while the method does not: holds when nervenet at the smallest k is worse than nervenet at the largest k and individual at the smallest k is not worse than individual at the largest k; does not hold when nervenet is not worse there, or individual is worse.\n\
+- **C2** Linear heads match MLP heads: holds when individual (linear A_u) is not worse than individual-mlp-head at every k; does not hold when it is worse at some k.\n\
+- **C3** Fewer parameters: k* is the smallest k at which individual is not worse than individual at the largest k (the largest k when none is); holds when individual at k* has fewer policy parameters (`policy_total`, exact counts, no statistics) than both mlp and nervenet at the largest k, as the paper's tables set them.\n\
+- **C4** Faster: the same k* and opponents, on wall minutes per 1M steps of the runs with a quiet machine, with margin 0: holds when each opponent is worse (slower) than individual at k*; does not hold when one is not worse (its whole interval faster).\n\n",
+        m = task.mkey,
+        pct = 100.0 * margin,
+    )
+}
+
+fn cell<'a>(by: &'a By, v: &str, k: u64) -> Option<&'a [&'a RunResult]> {
+    by.get(&(v.to_string(), k)).map(Vec::as_slice)
+}
+
+/// "nervenet k=2 (0.041 ± 0.010) is worse than nervenet k=64 (0.010 ± 0.002; p = 0.003)".
+fn judged(
+    x: (&str, u64, &[f64]),
+    y: (&str, u64, &[f64]),
+    task: Task,
+    d: usize,
+) -> (Comparison, String) {
+    let (c, p) = compare(x.2, y.2, task.better, task.margin);
+    let word = match c {
+        Comparison::Worse => "is worse than",
+        Comparison::NotWorse => "is not worse than",
+        Comparison::Inconclusive => "is not distinguishable from",
+    };
+    let diff = welch(x.2, y.2).map_or(String::new(), |w| {
+        format!("; difference [{:.d$}, {:.d$}]", w.lo, w.hi)
+    });
+    let p = p.map_or(String::new(), |p| format!("; p = {p:.3}"));
+    let text = format!(
+        "{} k={} ({}) {word} {} k={} ({}{diff}{p})",
+        x.0,
+        x.1,
+        pm(&summary(x.2), d),
+        y.0,
+        y.1,
+        pm(&summary(y.2), d)
+    );
+    (c, text)
+}
+
+/// The report's claims section: C1–C4, each with its verdict, numbers and figure.
+pub fn section(by: &By, task: Task) -> String {
+    let mut s = String::from("## The paper's claims on our numbers\n\n");
+    for (name, verdict, why, figure) in claims(by, task) {
+        let _ = writeln!(
+            s,
+            "- **{name}**: {}. {why}. Shown by {figure}.",
+            verdict.word()
+        );
+    }
+    s
+}
+
+type Claim = (&'static str, Verdict, String, &'static str);
+
+pub fn claims(by: &By, task: Task) -> Vec<Claim> {
+    let ks = ks(by);
+    let (kmax, kmin) = (
+        ks.first().copied().unwrap_or(0),
+        ks.last().copied().unwrap_or(0),
+    );
+    let d = decimals(task);
+    let val = |v: &str, k: u64| cell(by, v, k).map(|rs| values(rs, task));
+    let mut out = Vec::new();
+    // C1.
+    let c1 = "C1 NerveNet degrades at low k while the method does not";
+    let fig1 = "`final-vs-k.png`, `curves-nervenet.png` and `curves-individual.png`";
+    match (
+        val("nervenet", kmin),
+        val("nervenet", kmax),
+        val("individual", kmin),
+        val("individual", kmax),
+    ) {
+        (Some(n0), Some(n1), Some(i0), Some(i1)) if kmin != kmax => {
+            let (a, ta) = judged(("nervenet", kmin, &n0), ("nervenet", kmax, &n1), task, d);
+            let (b, tb) = judged(
+                ("individual", kmin, &i0),
+                ("individual", kmax, &i1),
+                task,
+                d,
+            );
+            let v = match (a, b) {
+                (Comparison::Worse, Comparison::NotWorse) => Verdict::Holds,
+                (Comparison::NotWorse, _) | (_, Comparison::Worse) => Verdict::DoesNotHold,
+                _ => Verdict::Inconclusive,
+            };
+            out.push((c1, v, format!("{ta}; {tb}"), fig1));
+        }
+        _ => out.push((
+            c1,
+            Verdict::NotTested(format!("nervenet and individual at k={kmin} and k={kmax}")),
+            String::new(),
+            fig1,
+        )),
+    }
+    // C2.
+    let c2 = "C2 Linear heads match MLP heads";
+    let fig2 = "`heads.png` and `final-vs-k.png`";
+    let pairs: Vec<(Comparison, String)> = ks
+        .iter()
+        .filter_map(|k| {
+            let (l, h) = (val("individual", *k)?, val("individual-mlp-head", *k)?);
+            Some(judged(
+                ("individual", *k, &l),
+                ("individual-mlp-head", *k, &h),
+                task,
+                d,
+            ))
+        })
+        .collect();
+    if pairs.is_empty() {
+        out.push((
+            c2,
+            Verdict::NotTested("individual and individual-mlp-head at one k".into()),
+            String::new(),
+            fig2,
+        ));
+    } else {
+        let v = if pairs.iter().any(|(c, _)| *c == Comparison::Worse) {
+            Verdict::DoesNotHold
+        } else if pairs.iter().all(|(c, _)| *c == Comparison::NotWorse) {
+            Verdict::Holds
+        } else {
+            Verdict::Inconclusive
+        };
+        let why: Vec<String> = pairs.into_iter().map(|(_, t)| t).collect();
+        out.push((c2, v, why.join("; "), fig2));
+    }
+    out.extend(cost_claims(by, task, kmax, &ks));
+    out
+}
+
+/// C3 and C4: individual at k* against mlp and nervenet at the largest k.
+fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
+    let (c3, c4) = ("C3 Far fewer parameters", "C4 Trains faster");
+    let fig = "the paper's table above";
+    let Some(top) = cell(by, "individual", kmax).map(|rs| values(rs, task)) else {
+        let needs = format!("individual at k={kmax}");
+        return vec![
+            (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
+            (c4, Verdict::NotTested(needs), String::new(), fig),
+        ];
+    };
+    let kstar = ks
+        .iter()
+        .rev()
+        .copied()
+        .find(|k| {
+            cell(by, "individual", *k).is_some_and(|rs| {
+                compare(&values(rs, task), &top, task.better, task.margin).0 == Comparison::NotWorse
+            })
+        })
+        .unwrap_or(kmax);
+    let Some(ind) = cell(by, "individual", kstar) else {
+        return Vec::new();
+    };
+    let opponents: Vec<(&str, &[&RunResult])> = ["mlp", "nervenet"]
+        .into_iter()
+        .filter_map(|v| Some((v, cell(by, v, kmax)?)))
+        .collect();
+    let basis =
+        format!("k* = {kstar}, the smallest k at which individual is not worse than at k={kmax}");
+    if opponents.is_empty() {
+        let needs = format!("mlp or nervenet at k={kmax}");
+        return vec![
+            (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
+            (c4, Verdict::NotTested(needs), String::new(), fig),
+        ];
+    }
+    // C3: exact counts.
+    let n = ind[0].params.policy_total;
+    let fewer = opponents
+        .iter()
+        .all(|(_, rs)| n < rs[0].params.policy_total);
+    let counts: Vec<String> = opponents
+        .iter()
+        .map(|(v, rs)| format!("{v} k={kmax}: {}", rs[0].params.policy_total))
+        .collect();
+    let v3 = if fewer {
+        Verdict::Holds
+    } else {
+        Verdict::DoesNotHold
+    };
+    let mut out = vec![(
+        c3,
+        v3,
+        format!(
+            "{basis}; individual k={kstar}: {n} policy parameters against {}",
+            counts.join(", ")
+        ),
+        fig,
+    )];
+    // C4: wall minutes of quiet runs, margin 0.
+    let mine = minutes(ind, |r| r.wall_s);
+    let time = Task {
+        mkey: "wall minutes per 1M steps",
+        better: Better::Lower,
+        margin: 0.0,
+    };
+    let parts: Vec<(Comparison, String)> = opponents
+        .iter()
+        .map(|(v, rs)| {
+            judged(
+                (v, kmax, &minutes(rs, |r| r.wall_s)),
+                ("individual", kstar, &mine),
+                time,
+                1,
+            )
+        })
+        .collect();
+    let v4 = if parts.iter().any(|(c, _)| *c == Comparison::NotWorse) {
+        Verdict::DoesNotHold
+    } else if parts.iter().all(|(c, _)| *c == Comparison::Worse) {
+        Verdict::Holds
+    } else {
+        Verdict::Inconclusive
+    };
+    let why: Vec<String> = parts.into_iter().map(|(_, t)| t).collect();
+    out.push((
+        c4,
+        v4,
+        format!("{basis}; wall minutes per 1M steps: {}", why.join("; ")),
+        fig,
+    ));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::record::sample;
+    use std::collections::BTreeMap;
+
+    /// Three seeds of each (variant, k, distances), all 60 s.
+    fn sweep(cells: &[(&str, u64, [f64; 3])]) -> Vec<RunResult> {
+        cells
+            .iter()
+            .flat_map(|(v, k, xs)| {
+                xs.iter()
+                    .enumerate()
+                    .map(|(i, x)| sample(v, *k, i as u64 + 1, *x, 60.0))
+            })
+            .collect()
+    }
+
+    fn verdicts(runs: &[RunResult]) -> Vec<Verdict> {
+        let mut by: By = BTreeMap::new();
+        for r in runs {
+            by.entry((r.variant.clone(), r.k)).or_default().push(r);
+        }
+        claims(&by, Task::of("pr2"))
+            .into_iter()
+            .map(|c| c.1)
+            .collect()
+    }
+
+    #[test]
+    fn c1_takes_each_of_its_three_values() {
+        let tight = [0.010, 0.0101, 0.0099];
+        let far = [0.040, 0.041, 0.039];
+        let wide = [0.002, 0.05, 0.02];
+        let c1 = |n2, i2| {
+            verdicts(&sweep(&[
+                ("nervenet", 64, tight),
+                ("nervenet", 2, n2),
+                ("individual", 64, tight),
+                ("individual", 2, i2),
+            ]))[0]
+                .clone()
+        };
+        assert_eq!(c1(far, tight), Verdict::Holds);
+        assert_eq!(c1(tight, tight), Verdict::DoesNotHold);
+        assert_eq!(c1(far, far), Verdict::DoesNotHold);
+        assert_eq!(c1(wide, tight), Verdict::Inconclusive);
+    }
+
+    #[test]
+    fn c2_needs_every_k_and_c3_c4_use_the_smallest_k_that_still_learns() {
+        let tight = [0.010, 0.0101, 0.0099];
+        let far = [0.040, 0.041, 0.039];
+        let v = verdicts(&sweep(&[
+            ("individual", 64, tight),
+            ("individual", 4, tight),
+            ("individual", 2, far),
+            ("individual-mlp-head", 64, tight),
+            ("individual-mlp-head", 4, tight),
+            ("mlp", 64, tight),
+        ]));
+        assert_eq!(v[1], Verdict::Holds, "C2");
+        // sample() counts 60·k policy parameters: individual k*=4 has 240 against mlp's 3840.
+        assert_eq!(v[2], Verdict::Holds, "C3");
+        // Identical times: neither is slower, nor entirely faster.
+        assert_eq!(v[3], Verdict::Inconclusive, "C4");
+        // Without nervenet at two ks C1 is not tested, and says what it needs.
+        assert!(
+            matches!(&v[0], Verdict::NotTested(n) if n.contains("nervenet")),
+            "{:?}",
+            v[0]
+        );
+    }
+}
