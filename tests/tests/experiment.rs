@@ -1,8 +1,9 @@
-//! The sweep command end to end: a miniature preset, its report, and resuming after a kill.
+//! The sweep command end to end: a miniature preset, its report, resuming after a kill, and
+//! continuing a sweep from what a clone of its committed folder holds.
 
-use ganglion_tests::{IoxPrefix, assert_ok, signal, tmp};
+use ganglion_tests::{IoxPrefix, assert_ok, metrics, signal, tmp};
 use std::path::Path;
-use std::process::Stdio;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
 fn finished(out: &Path) -> Vec<(String, SystemTime)> {
@@ -54,31 +55,88 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     signal(child.id(), libc::SIGKILL);
     let _ = child.wait();
     let before = finished(&out);
-    assert!(before.len() < 8, "the sweep finished before it was killed");
+    assert!(before.len() < 16, "the sweep finished before it was killed");
     let again = sweep(&p).output().expect("starts");
     assert_ok(&again, "the resumed sweep");
     let after = finished(&out);
-    assert_eq!(after.len(), 8, "2 dims × 4 policies: {after:?}");
+    assert_eq!(after.len(), 16, "2 dims × 4 policies × 2 seeds: {after:?}");
     not_rerun(&before, &after);
     assert!(out.join("bin/ganglion-learner").exists() && out.join("bin/ganglion-actor").exists());
     let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for section in [
+        "## Verdict rule",
         "## Feature reduction",
         "## The paper's table",
         "## The paper's claims",
-        "git revision",
+        "trained by binaries of revision",
         "machine",
+        "95 % confidence interval",
+        "inconclusive",
+        "holds",
+        "excluded as busy",
     ] {
         assert!(
             report.contains(section),
             "report lacks {section}:\n{report}"
         );
     }
+    // The rule comes before any result, and every claim gets a verdict.
+    assert!(report.find("## Verdict rule") < report.find("## Feature reduction"));
+    for claim in ["**C1 ", "**C2 ", "**C3 ", "**C4 "] {
+        assert!(report.contains(claim), "no verdict for {claim}:\n{report}");
+    }
+    // Two seeds give every (variant, k) an interval and both seeds' values.
+    let summary = std::fs::read_to_string(out.join("summary.csv")).expect("summary.csv");
+    let mut lines = summary.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| head.iter().position(|c| *c == name).expect(name);
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells[col("n")], "2", "{line}");
+        let (lo, hi): (f64, f64) = (
+            cells[col("ci95_lo")].parse().expect("lo"),
+            cells[col("ci95_hi")].parse().expect("hi"),
+        );
+        assert!(lo < hi, "{line}");
+        assert_eq!(cells[col("seed_values")].split(' ').count(), 2, "{line}");
+    }
+    let results = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    let header = results.lines().next().expect("header");
+    for c in [
+        "variant",
+        "obs",
+        "k",
+        "seed",
+        "steps",
+        "revision",
+        "others_share",
+        "metric",
+    ] {
+        assert!(
+            header.split(',').any(|h| h == c),
+            "results.csv lacks {c}: {header}"
+        );
+    }
     for csv in ["results.csv", "curves.csv"] {
         let text = std::fs::read_to_string(out.join(csv)).expect(csv);
         assert!(text.lines().count() > 1, "{csv} is empty");
     }
+    // Each finished run's small outputs are published; its checkpoints stay in work/.
+    for file in [
+        "result.json",
+        "metrics.csv",
+        "time.json",
+        "describe.json",
+        "config.toml",
+    ] {
+        assert!(out.join("runs/mlp-k2-s1").join(file).exists(), "{file}");
+    }
+    assert!(!out.join("runs/mlp-k2-s1/checkpoints").exists());
+    assert!(out.join("work/mlp-k2-s1/checkpoints").exists());
+    let time = std::fs::read_to_string(out.join("runs/mlp-k2-s1/time.json")).expect("time");
+    assert!(time.contains("\"others_cpu_s\""), "{time}");
     for png in [
+        "final-vs-k.png",
         "curves-mlp.png",
         "curves-nervenet.png",
         "curves-individual.png",
@@ -100,12 +158,12 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         .expect("starts");
     assert_ok(&more, "the extended sweep");
     let extended = finished(&out);
-    assert_eq!(extended.len(), 9, "{extended:?}");
+    assert_eq!(extended.len(), 18, "{extended:?}");
     not_rerun(&after, &extended);
-    assert!(extended.iter().any(|(n, _)| n == "individual-k8-s1"));
+    assert!(extended.iter().any(|(n, _)| n == "individual-k8-s2"));
     let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(report.contains("--variants individual"), "{report}");
-    assert!(report.contains("runs: all 9 finished"), "{report}");
+    assert!(report.contains("runs: all 18 finished"), "{report}");
     let refused = sweep(&p)
         .args(["--steps", "2048"])
         .output()
@@ -125,4 +183,146 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         std::fs::read_to_string(out.join("report.md")).expect("rebuilt"),
         report
     );
+}
+
+fn git(dir: &Path, args: &[&str]) -> String {
+    let out = Command::new("git")
+        .arg("-C")
+        .arg(dir)
+        .args([
+            "-c",
+            "user.name=ganglion",
+            "-c",
+            "user.email=ganglion@example.org",
+        ])
+        .args(args)
+        .output()
+        .expect("git runs");
+    assert_ok(&out, format!("git {args:?}"));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Replaces the revision a finished run's `result.json` records.
+fn set_revision(run: &Path, revision: &str) {
+    let path = run.join("result.json");
+    let mut r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("result.json")).expect("JSON");
+    r["revision"] = revision.into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&r).expect("JSON")).expect("write");
+}
+
+#[test]
+fn a_clone_of_a_committed_sweep_continues_it_and_refuses_another_revision() {
+    let p = IoxPrefix::new("clone");
+    let (base, repo, clone) = (tmp("sweep-base"), tmp("sweep-repo"), tmp("sweep-clone"));
+    let sweep = |out: &Path, extra: &[&str]| {
+        let mut c = p.learner();
+        c.args([
+            "experiment",
+            "--preset",
+            "mini",
+            "--dims",
+            "2",
+            "--variants",
+            "individual",
+        ])
+        .arg("--out")
+        .arg(out)
+        .args(extra);
+        c.output().expect("starts")
+    };
+    let out = base.join("sweep");
+    assert_ok(&sweep(&out, &[]), "the first sweep");
+    // Commit the folder as it is: git must see no binary, work folder or checkpoint.
+    std::fs::create_dir_all(&repo).expect("repo");
+    git(&repo, &["init", "-q"]);
+    let status = Command::new("cp")
+        .arg("-r")
+        .arg(&out)
+        .arg(repo.join("sweep"))
+        .status()
+        .expect("cp");
+    assert!(status.success());
+    git(&repo, &["add", "-A"]);
+    git(&repo, &["commit", "-qm", "sweep"]);
+    let tracked = git(&repo, &["ls-files"]);
+    assert!(
+        tracked.contains("sweep/runs/individual-k2-s1/result.json"),
+        "{tracked}"
+    );
+    for never in ["bin/", "work/", ".safetensors"] {
+        assert!(!tracked.contains(never), "{never} is committed:\n{tracked}");
+    }
+    let status = Command::new("git")
+        .args(["clone", "-q"])
+        .arg(&repo)
+        .arg(&clone)
+        .status()
+        .expect("git clone");
+    assert!(status.success());
+    let cloned = clone.join("sweep");
+    // On the new machine seed 2 is unfinished: its work folder came without its checkpoints.
+    std::fs::remove_dir_all(cloned.join("runs/individual-k2-s2")).expect("rm");
+    let work = cloned.join("work/individual-k2-s2");
+    std::fs::create_dir_all(&work).expect("work");
+    for f in ["config.toml", "metrics.csv"] {
+        std::fs::copy(out.join("work/individual-k2-s2").join(f), work.join(f)).expect("copy");
+    }
+    // A run trained by another revision's binaries: refused, with the commands to build it.
+    let other = "0123456789abcdef0123456789abcdef01234567";
+    set_revision(&cloned.join("runs/individual-k2-s1"), other);
+    let refused = sweep(&cloned, &[]);
+    assert!(!refused.status.success(), "another revision was mixed in");
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        err.contains(&format!(
+            "git worktree add ../ganglion-0123456789ab {other}"
+        )),
+        "{err}"
+    );
+    assert!(err.contains("--allow-revision"), "{err}");
+    assert!(
+        !cloned.join("runs/individual-k2-s2").exists(),
+        "it ran anyway"
+    );
+    let before = std::fs::read(cloned.join("runs/individual-k2-s1/result.json")).expect("s1");
+    // Allowed, the missing run starts again from scratch and repeats the original bit for bit.
+    let allowed = sweep(&cloned, &["--allow-revision"]);
+    assert_ok(&allowed, "the continued sweep");
+    let result = |dir: &Path| -> serde_json::Value {
+        let path = dir.join("runs/individual-k2-s2/result.json");
+        serde_json::from_slice(&std::fs::read(path).expect("result.json")).expect("JSON")
+    };
+    for key in ["mean_return", "std_return", "mean_final_distance"] {
+        assert_eq!(
+            result(&cloned)["eval"][key],
+            result(&out)["eval"][key],
+            "{key}"
+        );
+    }
+    assert_eq!(result(&cloned)["starts"], 1);
+    let returns = |dir: &Path| -> Vec<f64> {
+        metrics(&dir.join("runs/individual-k2-s2"))
+            .iter()
+            .map(|m| m.mean_return)
+            .collect()
+    };
+    assert_eq!(
+        format!("{:?}", returns(&cloned)),
+        format!("{:?}", returns(&out))
+    );
+    assert_eq!(
+        std::fs::read(cloned.join("runs/individual-k2-s1/result.json")).expect("s1"),
+        before,
+        "the finished run was run again"
+    );
+    let report = std::fs::read_to_string(cloned.join("report.md")).expect("report.md");
+    assert!(report.contains("## Revisions"), "{report}");
+    assert!(
+        report.contains(&format!("| individual-k2-s1 | `{other}` |")),
+        "{report}"
+    );
+    for d in [base, repo, clone] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }

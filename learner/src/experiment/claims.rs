@@ -245,12 +245,17 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
     let parts: Vec<(Comparison, String)> = opponents
         .iter()
         .map(|(v, rs)| {
-            judged(
-                (v, kmax, &minutes(rs, |r| r.wall_s)),
-                ("individual", kstar, &mine),
-                time,
-                1,
-            )
+            let theirs = minutes(rs, |r| r.wall_s);
+            if theirs.is_empty() || mine.is_empty() {
+                let n = |rs: &[&RunResult], xs: &[f64]| format!("{} of {}", xs.len(), rs.len());
+                let why = format!(
+                    "{v} k={kmax} against individual k={kstar}: too few runs on a quiet machine ({} and {})",
+                    n(rs, &theirs),
+                    n(ind, &mine)
+                );
+                return (Comparison::Inconclusive, why);
+            }
+            judged((v, kmax, &theirs), ("individual", kstar, &mine), time, 1)
         })
         .collect();
     let v4 = if parts.iter().any(|(c, _)| *c == Comparison::NotWorse) {

@@ -175,7 +175,7 @@ pub fn error_bars(
     let n = series.len() as f64;
     for (i, s) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
-        let dx = (i as f64 - (n - 1.0) / 2.0) * 0.04 * (x1 - x0).max(1.0);
+        let dx = (i as f64 - (n - 1.0) / 2.0) * 0.025 * (x1 - x0).max(1.0);
         let pts: Vec<(f64, f64, f64, f64)> =
             s.points.iter().map(|p| (p.0 + dx, p.1, p.2, p.3)).collect();
         chart
