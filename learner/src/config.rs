@@ -42,7 +42,7 @@ pub struct PpoConfig {
     pub obs_clip: Limit,
     /// Smallest standard deviation an observation coordinate is divided by (default 0: none,
     /// √(var + 1e-8) alone; [0, 1]). NerveNet floors the variance at 1e-2, a floor of 0.1;
-    /// on centipede that learned worse (README, Training), so it is not the default.
+    /// on centipede it was not shown harmless (README, Training), so it is not the default.
     pub obs_std_floor: f64,
     /// Adam's ε (default 1e-5; [1e-12, 0.01]: it is applied in f32, where a smaller value
     /// rounds to 0 and a zero gradient would give 0/0).
