@@ -150,7 +150,7 @@ mod tests {
     fn the_std_floor_bounds_the_scale_of_a_near_constant_coordinate() {
         let mut s = RunningStats::new(2);
         s.var = vec![1e-8, 4.0];
-        let n = s.normaliser(10.0, 0.0);
+        let n = s.normaliser(10.0, 0.1);
         assert_eq!(n.inv_std, vec![10.0, 0.5]);
         // Without the floor the near-constant coordinate is scaled by 1 / √(2e-8) ≈ 7071.
         let n = s.normaliser(10.0, 0.0);

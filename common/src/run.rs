@@ -294,7 +294,7 @@ mod tests {
         check(
             &format!("{RUN}colour = 3\n"),
             Err(
-                ":10: unknown field `colour`, expected one of `env`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
+                ":10: unknown field `colour`, expected one of `env`, `obs`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
             ),
         );
     }
