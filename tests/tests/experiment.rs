@@ -271,8 +271,18 @@ fn a_clone_of_a_committed_sweep_continues_it_and_refuses_another_revision() {
     // A run trained by another revision's binaries: refused, with the commands to build it.
     let other = "0123456789abcdef0123456789abcdef01234567";
     set_revision(&cloned.join("runs/individual-k2-s1"), other);
+    let record = std::fs::read(cloned.join("sweep.json")).expect("sweep.json");
     let refused = sweep(&cloned, &[]);
     assert!(!refused.status.success(), "another revision was mixed in");
+    assert_eq!(
+        std::fs::read(cloned.join("sweep.json")).expect("sweep.json"),
+        record,
+        "a refused sweep changed its record"
+    );
+    assert!(
+        !cloned.join("bin").exists(),
+        "a refused sweep pinned binaries"
+    );
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(
         err.contains(&format!(

@@ -235,7 +235,24 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
         ),
         fig,
     )];
-    // C4: wall minutes of quiet runs, margin 0.
+    let (v4, why) = faster(ind, kstar, &opponents, kmax);
+    out.push((
+        c4,
+        v4,
+        format!("{basis}; wall minutes per 1M steps: {why}"),
+        fig,
+    ));
+    out
+}
+
+/// C4: wall minutes per 1M steps of the quiet runs of individual at `kstar` (`ind`) against
+/// each opponent at `kmax`, with margin 0.
+fn faster(
+    ind: &[&RunResult],
+    kstar: u64,
+    opponents: &[(&str, &[&RunResult])],
+    kmax: u64,
+) -> (Verdict, String) {
     let mine = minutes(ind, |r| r.wall_s);
     let time = Task {
         mkey: "wall minutes per 1M steps",
@@ -258,7 +275,7 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
             judged((v, kmax, &theirs), ("individual", kstar, &mine), time, 1)
         })
         .collect();
-    let v4 = if parts.iter().any(|(c, _)| *c == Comparison::NotWorse) {
+    let v = if parts.iter().any(|(c, _)| *c == Comparison::NotWorse) {
         Verdict::DoesNotHold
     } else if parts.iter().all(|(c, _)| *c == Comparison::Worse) {
         Verdict::Holds
@@ -266,13 +283,7 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
         Verdict::Inconclusive
     };
     let why: Vec<String> = parts.into_iter().map(|(_, t)| t).collect();
-    out.push((
-        c4,
-        v4,
-        format!("{basis}; wall minutes per 1M steps: {}", why.join("; ")),
-        fig,
-    ));
-    out
+    (v, why.join("; "))
 }
 
 #[cfg(test)]

@@ -90,32 +90,9 @@ fn by_k(by: &By, variant: &str, task: Task) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-/// Draws every figure into `dir` and returns (file, caption) of each.
-pub fn draw(
-    dir: &Path,
-    curves: &Curves,
-    by: &By,
-    task: Task,
-) -> anyhow::Result<Vec<(String, String)>> {
+/// The learning curves of each variant across k.
+fn curve_figures(dir: &Path, curves: &Curves) -> anyhow::Result<Vec<(String, String)>> {
     let mut out = Vec::new();
-    let mkey = task.mkey;
-    let finals: Vec<Series> = VARIANTS
-        .iter()
-        .map(|(v, _, _)| Series {
-            label: v.to_string(),
-            points: by_k(by, v, task),
-        })
-        .filter(|s| !s.points.is_empty())
-        .collect();
-    let file = "final-vs-k.png".to_string();
-    plot::error_bars(
-        &dir.join(&file),
-        &format!("final {mkey} against k, every variant (95 % CI over seeds)"),
-        ("k (log scale)", &k_ticks),
-        mkey,
-        &finals,
-    )?;
-    out.push((file, format!("Final performance against k: the eval `{mkey}` of every variant at every k (point: mean over seeds; bar: 95 % Student-t interval; none with one seed). The picture of claims C1 and C2.")));
     for (v, _, _) in VARIANTS {
         let mut series: BTreeMap<u64, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         for ((cv, k, step), xs) in curves {
@@ -148,6 +125,36 @@ pub fn draw(
         )?;
         out.push((file, format!("Feature reduction, {v}: learning curves for each k (line: mean over seeds; band: 95 % Student-t interval over seeds, none with one seed; both a moving mean over {SMOOTH} iterations).")));
     }
+    Ok(out)
+}
+
+/// Draws every figure into `dir` and returns (file, caption) of each.
+pub fn draw(
+    dir: &Path,
+    curves: &Curves,
+    by: &By,
+    task: Task,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    let mkey = task.mkey;
+    let finals: Vec<Series> = VARIANTS
+        .iter()
+        .map(|(v, _, _)| Series {
+            label: v.to_string(),
+            points: by_k(by, v, task),
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect();
+    let file = "final-vs-k.png".to_string();
+    plot::error_bars(
+        &dir.join(&file),
+        &format!("final {mkey} against k, every variant (95 % CI over seeds)"),
+        ("k (log scale)", &k_ticks),
+        mkey,
+        &finals,
+    )?;
+    out.push((file, format!("Final performance against k: the eval `{mkey}` of every variant at every k (point: mean over seeds; bar: 95 % Student-t interval; none with one seed). The picture of claims C1 and C2.")));
+    out.extend(curve_figures(dir, curves)?);
     let heads: Vec<Series> = [
         ("individual", "linear heads A_u"),
         ("individual-mlp-head", "MLP heads"),

@@ -91,11 +91,6 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("recordings").join(format!("experiment-{}", a.preset)));
-    std::fs::create_dir_all(out.join("runs"))
-        .with_context(|| format!("cannot create {}", out.display()))?;
-    if !out.join(".gitignore").exists() {
-        crate::run::write_atomic(&out.join(".gitignore"), GITIGNORE.as_bytes())?;
-    }
     let all = runs(&dims, seeds, &variants);
     let argv: Vec<String> = std::env::args().collect();
     let command = argv.join(" ");
@@ -107,7 +102,11 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         "runs": all.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(),
         "machine": sweep::machine(), "ganglion_version": ganglion_common::VERSION,
     });
+    // Nothing is written before the folder's record and binaries are known to fit.
     let old: Option<Value> = read_json(&out.join("sweep.json"))?;
+    if let Some(old) = &old {
+        sweep::extend_sweep(&out, old.clone(), &new)?;
+    }
     let recorded = recorded_revisions(&out, old.as_ref())?;
     let bins = revision::pin(&out, &recorded, a.allow_revision, &argv)?;
     let mut new = new;
@@ -116,6 +115,11 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         Some(old) => sweep::extend_sweep(&out, old, &new)?,
         None => new,
     };
+    std::fs::create_dir_all(out.join("runs"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    if !out.join(".gitignore").exists() {
+        crate::run::write_atomic(&out.join(".gitignore"), GITIGNORE.as_bytes())?;
+    }
     write_json(&out.join("sweep.json"), &record)?;
     signals::install();
     let setup = runner::Setup {

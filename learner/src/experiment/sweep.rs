@@ -75,7 +75,10 @@ pub fn extend_sweep(out: &Path, mut old: Value, new: &Value) -> anyhow::Result<V
         out.display(),
         old["preset"],
         old["steps"],
-        obs(&old)
+        match obs(&old) {
+            Value::Null => "not recorded (train's default)".to_string(),
+            o => o.to_string(),
+        }
     );
     anyhow::ensure!(
         old["actors"] == new["actors"],

@@ -188,6 +188,18 @@ pub fn feature_reduction(by: &By, task: Task) -> String {
         }
         let _ = writeln!(s);
     }
+    s.push_str(&per_seed(by, task));
+    let _ = writeln!(
+        s,
+        "\nThe same per (variant, k): `summary.csv`; per run: `results.csv`.\n"
+    );
+    s
+}
+
+/// Every (variant, k): seeds, mean, interval, sd and each seed's value.
+fn per_seed(by: &By, task: Task) -> String {
+    let mut s = String::new();
+    let d = decimals(task);
     let _ = writeln!(
         s,
         "\n| policy | k | seeds | mean | 95 % CI | sd | every seed's value (seed: value){} |\n|---|---|---|---|---|---|---|",
@@ -231,10 +243,6 @@ pub fn feature_reduction(by: &By, task: Task) -> String {
             seeds.join(", ")
         );
     }
-    let _ = writeln!(
-        s,
-        "\nThe same per (variant, k): `summary.csv`; per run: `results.csv`.\n"
-    );
     s
 }
 
