@@ -2,7 +2,7 @@
 //! two actor processes, on the same work (pr2, individual k=4, 8 envs in total). Recording is
 //! off, so the figures show what processes and IPC cost; `--record` costs are measured apart.
 
-use crate::cpu::own_and_children_cpu_s as children_cpu_s;
+use crate::cpu::own_and_children_cpu_s;
 use anyhow::Context;
 use ganglion_common::metrics::TrainSummary;
 use serde_json::json;
@@ -40,7 +40,7 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
         let dir = base.join(key);
         let cfg = base.join(format!("{key}.toml"));
         std::fs::write(&cfg, format!("collect_threads = {collectors}\n"))?;
-        let cpu0 = children_cpu_s();
+        let cpu0 = own_and_children_cpu_s();
         let t0 = Instant::now();
         let run = Command::new(&exe)
             .args([
@@ -68,7 +68,7 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
             .args(args)
             .output()?;
         let wall = t0.elapsed().as_secs_f64();
-        let cpu = children_cpu_s() - cpu0;
+        let cpu = own_and_children_cpu_s() - cpu0;
         let _ = std::fs::remove_dir_all(&dir);
         anyhow::ensure!(
             run.status.success(),
