@@ -97,9 +97,9 @@ impl RunningStats {
 
     /// A frozen f32 normaliser: `clip((x − mean) / max(√(var + VAR_EPS), std_floor), ±clip)`.
     ///
-    /// The floor keeps a near-constant coordinate (a contact force that is almost always 0)
+    /// A floor keeps a near-constant coordinate (a contact force that is almost always 0)
     /// from being multiplied by thousands; NerveNet floors the variance at 1e-2, the same as a
-    /// `std_floor` of 0.1. A floor of 0 leaves only `VAR_EPS`.
+    /// `std_floor` of 0.1. A floor of 0 leaves only `VAR_EPS` (the learner's default).
     pub fn normaliser(&self, clip: f32, std_floor: f64) -> Normaliser {
         Normaliser {
             mean: self.mean.iter().map(|m| *m as f32).collect(),
@@ -150,7 +150,7 @@ mod tests {
     fn the_std_floor_bounds_the_scale_of_a_near_constant_coordinate() {
         let mut s = RunningStats::new(2);
         s.var = vec![1e-8, 4.0];
-        let n = s.normaliser(10.0, 0.1);
+        let n = s.normaliser(10.0, 0.0);
         assert_eq!(n.inv_std, vec![10.0, 0.5]);
         // Without the floor the near-constant coordinate is scaled by 1 / √(2e-8) ≈ 7071.
         let n = s.normaliser(10.0, 0.0);

@@ -21,7 +21,7 @@ mod train_args;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
 use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -62,6 +62,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, default_value = "pr2", value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         #[command(flatten)]
         policy: PolicyArgs,
         /// Env steps to train for, rounded up to whole iterations [default: 1000000; with
@@ -131,6 +135,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         /// Also count the parameters of this policy: mlp, nervenet or individual.
         #[arg(long, value_parser = parse_policy)]
         policy: Option<PolicyKind>,
@@ -168,6 +176,10 @@ enum Command {
         /// The task: pr2 or centipede.
         #[arg(long, value_parser = parse_env)]
         env: EnvKind,
+        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
+        /// nervenet. `describe --env E --obs O` shows each set's fields.
+        #[arg(long, value_parser = parse_obs)]
+        obs: Option<ObsSet>,
         /// Episode seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -182,14 +194,21 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
-    /// Microseconds per 0.01 s physics substep and env steps per second, on one thread.
+    /// Microseconds per 0.01 s physics substep (the env step, and the physics alone) and env
+    /// steps per second, on one thread.
     Sim {
-        /// Env steps per repeat.
-        #[arg(long, default_value_t = 4000)]
+        /// Env steps per repeat, at least.
+        #[arg(long, default_value_t = 1000)]
         steps: usize,
-        /// Repeats; the median is reported.
+        /// Repeats; the median and the minimum are reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Seconds per repeat, at least (0: just --steps, and one physics rollout).
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+        /// Physics substeps per rollout from the initial state, random controls held for 5.
+        #[arg(long, default_value_t = 20_000)]
+        substeps: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -252,6 +271,10 @@ fn parse_head(s: &str) -> Result<HeadKind, String> {
     s.parse()
 }
 
+fn parse_obs(s: &str) -> Result<ObsSet, String> {
+    s.parse()
+}
+
 /// `train`'s options, each marked with whether it was typed on the command line, so that
 /// only those override a `--config` file.
 fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
@@ -260,6 +283,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         .ok_or_else(|| anyhow::anyhow!("train: no parsed arguments"))?;
     let Command::Train {
         env,
+        obs,
         policy,
         steps,
         seed,
@@ -279,6 +303,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
     };
     Ok(TrainArgs {
         env: flag(m, "env", env),
+        obs,
         policy: flag(m, "policy", policy.policy),
         feature_dim: flag(m, "feature_dim", policy.feature_dim),
         head: flag(m, "head", policy.head),
@@ -318,12 +343,13 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
         Command::Describe {
             env,
+            obs,
             policy,
             feature_dim,
             head,
             json,
         } => describe::run(
-            env,
+            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
             policy.map(|kind| PolicySpec {
                 kind,
                 k: feature_dim,
@@ -336,9 +362,19 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
                 BenchWhat::Sim {
                     steps,
                     repeats,
+                    seconds,
+                    substeps,
                     json,
                 },
-        } => bench::sim(steps, repeats, json),
+        } => bench::sim(
+            bench::SimBench {
+                steps,
+                repeats,
+                seconds,
+                substeps,
+            },
+            json,
+        ),
         Command::Bench {
             what: BenchWhat::Policy { json },
         } => bench::policy(json),
@@ -355,10 +391,16 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => bench::ipc(floats, repeats, json),
         Command::Rollout {
             env,
+            obs,
             seed,
             actions,
             json,
-        } => rollout::run(env, seed, actions, json),
+        } => rollout::run(
+            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
+            seed,
+            actions,
+            json,
+        ),
         Command::Experiment(a) => experiment::experiment(a),
         Command::Report { dir } => experiment::report(&dir),
         Command::Replay(a) => replay::run(a),

@@ -1,7 +1,7 @@
 //! `replay`: summaries, single episodes, bit-exact verification and repair of recordings.
 
 use anyhow::Context;
-use ganglion_common::env::EnvKind;
+use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::record::{self, EpisodeRecord, FileScan};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -29,7 +29,7 @@ pub struct ReplayArgs {
     /// and pose bit for bit; exits non-zero on any mismatch.
     #[arg(long)]
     pub verify: bool,
-    /// Write the complete episodes of a truncated FILE into a clean, indexed OUT.
+    /// Write the complete episodes of a truncated or damaged FILE into a clean, indexed OUT.
     #[arg(long, value_name = "OUT")]
     pub repair: Option<PathBuf>,
 }
@@ -61,11 +61,24 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     if let Some(out) = &a.repair {
         anyhow::ensure!(!a.path.is_dir(), "--repair takes one file, not a folder");
         let s = record::repair(&a.path, out)?;
+        let mut left_out = Vec::new();
+        if s.incomplete_episodes > 0 {
+            left_out.push(format!(
+                "{} episode(s) in flight when the writer stopped",
+                s.incomplete_episodes
+            ));
+        }
+        left_out.extend(s.damage_report());
         println!(
-            "{}: {} complete episodes written to {}",
+            "{}: {} complete episodes written to {}{}",
             a.path.display(),
             s.episodes.len(),
-            out.display()
+            out.display(),
+            if left_out.is_empty() {
+                String::new()
+            } else {
+                format!("; left out: {}", left_out.join("; "))
+            }
         );
         return Ok(());
     }
@@ -73,15 +86,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         .iter()
         .map(|f| record::scan(f))
         .collect::<Result<_, _>>()?;
-    for s in scans.iter().filter(|s| s.truncated) {
-        eprintln!(
-            "warning: {} is truncated (its writer died): {} incomplete episode(s) with {} steps and {} bytes lost; read up to its last complete episode (`replay --repair OUT` writes a clean copy)",
-            s.path.display(),
-            s.incomplete_episodes,
-            s.incomplete_steps,
-            s.lost_bytes
-        );
-    }
+    warn(&scans);
     let episodes: Vec<&EpisodeRecord> = scans.iter().flat_map(|s| &s.episodes).collect();
     if let Some(n) = a.episode {
         let e = episodes.get(n).with_context(|| {
@@ -106,9 +111,31 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         return print_episode(e, a.json);
     }
     if a.verify {
-        return verify(&episodes, a.json);
+        return verify(&scans, &episodes, a.json);
     }
     summary(&scans, &episodes, &a)
+}
+
+/// One warning line per truncated or damaged file: what was lost, and what was read.
+fn warn(scans: &[FileScan]) {
+    for s in scans.iter().filter(|s| s.truncated) {
+        eprintln!(
+            "warning: {} is truncated (its writer died): {} incomplete episode(s) with {} steps and {} bytes lost; read up to its last complete episode (`replay --repair OUT` writes a clean copy)",
+            s.path.display(),
+            s.incomplete_episodes,
+            s.incomplete_steps,
+            s.lost_bytes
+        );
+    }
+    for s in scans {
+        if let Some(report) = s.damage_report() {
+            eprintln!(
+                "warning: {}: {report}; {} episodes recovered; `replay --repair OUT` writes them to a clean file",
+                s.path.display(),
+                s.episodes.len()
+            );
+        }
+    }
 }
 
 fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> anyhow::Result<()> {
@@ -155,6 +182,9 @@ fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> a
         "incomplete_episodes": scans.iter().map(|s| s.incomplete_episodes).sum::<usize>(),
         "lost_bytes": scans.iter().map(|s| s.lost_bytes).sum::<u64>(),
         "truncated_files": scans.iter().filter(|s| s.truncated).count(),
+        "damaged_files": scans.iter().filter(|s| !s.damage.is_empty()).count(),
+        "episodes_lost": scans.iter().map(FileScan::episodes_lost).sum::<usize>(),
+        "damage": damage_json(scans),
         "versions": versions,
     });
     if a.json {
@@ -184,6 +214,28 @@ fn summary(scans: &[FileScan], episodes: &[&EpisodeRecord], a: &ReplayArgs) -> a
         }
     }
     Ok(())
+}
+
+/// Every damaged stretch of `scans`: file, offset, chunk and the episodes lost in it.
+fn damage_json(scans: &[FileScan]) -> Vec<serde_json::Value> {
+    scans
+        .iter()
+        .flat_map(|s| {
+            s.damage.iter().map(|d| {
+                json!({
+                    "file": s.path.display().to_string(),
+                    "offset": d.at,
+                    "bytes": d.bytes,
+                    "chunk": (d.chunks > 0).then_some(d.first_chunk),
+                    "chunks_lost": d.chunks,
+                    "chunks": s.chunks,
+                    "in_summary": d.in_summary,
+                    "why": d.why,
+                    "episodes_lost": d.lost,
+                })
+            })
+        })
+        .collect()
 }
 
 fn print_episode(e: &EpisodeRecord, as_json: bool) -> anyhow::Result<()> {
@@ -225,13 +277,17 @@ fn print_episode(e: &EpisodeRecord, as_json: bool) -> anyhow::Result<()> {
 }
 
 /// Re-simulates each episode from its seed and actions; every observation and pose must match
-/// bit for bit.
-fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
+/// bit for bit, and no file may be damaged.
+fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     let mut mismatches = Vec::new();
     let mut poses = Vec::new();
     for (n, e) in episodes.iter().enumerate() {
         let kind: EnvKind = e.info.env_kind.parse().map_err(anyhow::Error::msg)?;
-        let mut env = kind.make();
+        let obs = e.info.obs.as_deref().map(str::parse).transpose();
+        let spec = obs
+            .and_then(|o| EnvSpec::new(kind, o))
+            .map_err(anyhow::Error::msg)?;
+        let mut env = spec.make();
         env.reset(e.info.seed);
         for (s, recorded) in e.steps.iter().zip(&e.poses) {
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -255,7 +311,7 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     if as_json {
         println!(
             "{}",
-            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches})
+            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches, "damage": damage_json(scans)})
         );
     } else {
         for m in &mismatches {
@@ -287,6 +343,15 @@ fn verify(episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
         mismatches.len(),
         episodes.len()
     );
+    if let Some(s) = scans.iter().find(|s| !s.damage.is_empty()) {
+        let damaged = scans.iter().filter(|s| !s.damage.is_empty()).count();
+        anyhow::bail!(
+            "{}: {} (the {} episodes read verify, but {damaged} file(s) are damaged)",
+            s.path.display(),
+            s.damage_report().unwrap_or_default(),
+            episodes.len()
+        );
+    }
     Ok(())
 }
 
