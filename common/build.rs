@@ -23,7 +23,15 @@ fn main() {
     println!("cargo:rustc-env=GANGLION_REVISION={revision}");
     // Rerun when a source of the binaries changes (so `-dirty` stays true), or HEAD moves or
     // the index changes (a commit, a checkout, a staged edit).
-    for dir in ["src", "assets", "../learner/src", "../actor/src"] {
+    for dir in [
+        "src",
+        "assets",
+        "../learner/src",
+        "../actor/src",
+        "../vendor/rapier3d/src",
+        "../Cargo.toml",
+        "../Cargo.lock",
+    ] {
         println!("cargo:rerun-if-changed={dir}");
     }
     for p in ["HEAD", "index"] {

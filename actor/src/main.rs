@@ -98,7 +98,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         // The first actor of a resumed start puts its envs back where the checkpoint says.
         (wire::EnvStart::Restore, Some(ck)) => {
             let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
-            let tracker = EnvTracker::load(&ck, run.envs, env.action_dim())?;
+            let tracker = EnvTracker::load(&ck, run.envs, env.action_dim(), policy.obs_dim)?;
             let cursors = &tracker.cursors[first_env..first_env + e];
             EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
         }

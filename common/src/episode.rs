@@ -143,8 +143,14 @@ impl EnvTracker {
         );
     }
 
-    /// The tracker stored in `ck` for `n_envs` envs of `n_act` actions.
-    pub fn load(ck: &Checkpoint, n_envs: usize, n_act: usize) -> Result<Self, CursorError> {
+    /// The tracker stored in `ck` for `n_envs` envs of `n_act` actions and `obs_dim`-wide
+    /// observations.
+    pub fn load(
+        ck: &Checkpoint,
+        n_envs: usize,
+        n_act: usize,
+        obs_dim: usize,
+    ) -> Result<Self, CursorError> {
         let get = |name: &str| {
             ck.u64s
                 .get(name)
@@ -190,37 +196,37 @@ impl EnvTracker {
         Ok(EnvTracker {
             cursors,
             ret,
-            next_obs: load_next_obs(ck, n_envs)?,
+            next_obs: load_next_obs(ck, n_envs, obs_dim)?,
             n_act,
         })
     }
 }
 
 /// The `envs.next_obs*` tensors of `ck`: all unknown in checkpoints written before they existed.
-fn load_next_obs(ck: &Checkpoint, n_envs: usize) -> Result<Vec<Option<Vec<f32>>>, CursorError> {
+fn load_next_obs(
+    ck: &Checkpoint,
+    n_envs: usize,
+    obs_dim: usize,
+) -> Result<Vec<Option<Vec<f32>>>, CursorError> {
     let (Some(known), Some(obs)) = (
         ck.u64s.get("envs.next_obs_known"),
         ck.f32s.get("envs.next_obs"),
     ) else {
         return Ok(vec![None; n_envs]);
     };
-    let n_known = known.iter().filter(|k| **k == 1).count();
     if known.len() != n_envs || known.iter().any(|k| *k > 1) {
         return Err(CursorError(format!(
             "envs.next_obs_known: not {n_envs} flags of 0 or 1"
         )));
     }
-    if n_known == 0 {
-        return Ok(vec![None; n_envs]);
-    }
-    if !obs.len().is_multiple_of(n_known) {
+    let n_known = known.iter().filter(|k| **k == 1).count();
+    if obs.len() != n_known * obs_dim {
         return Err(CursorError(format!(
-            "envs.next_obs holds {} floats, not a multiple of its {n_known} known envs",
+            "envs.next_obs holds {} floats, not {n_known} known envs × {obs_dim}",
             obs.len()
         )));
     }
-    let d = obs.len() / n_known;
-    let mut rows = obs.chunks_exact(d);
+    let mut rows = obs.chunks_exact(obs_dim.max(1));
     Ok(known
         .iter()
         .map(|k| {

@@ -4,6 +4,11 @@
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// The machine's cores (what `available_parallelism` reports; 1 when it cannot tell).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// CPU seconds of this process plus its reaped children, user and system.
 pub fn own_and_children_cpu_s() -> f64 {
     let secs = |who| {
@@ -70,7 +75,7 @@ impl CpuClock {
     pub fn stop(&self) -> CpuUse {
         let wall_s = self.wall.elapsed().as_secs_f64();
         let own_cpu_s = own_and_children_cpu_s() - self.own;
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let cores = cores() as f64;
         let others_cpu_s = match (self.machine, machine_busy_s()) {
             (Some(a), Some(b)) => Some((b - a - own_cpu_s).max(0.0)),
             _ => None,
@@ -99,7 +104,7 @@ mod tests {
         let u = clock.stop();
         assert!(u.own_cpu_s > 0.2 && u.own_cpu_s < 1.0, "{u:?}");
         // Others can at most fill the rest of the machine (ticks read in the wrong unit fail).
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let cores = cores() as f64;
         if let Some(o) = u.others_cpu_s {
             assert!((0.0..=cores * u.wall_s + 0.05).contains(&o), "{u:?}");
         }

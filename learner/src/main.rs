@@ -153,7 +153,7 @@ enum Command {
         json: bool,
     },
     /// Read recordings: a summary per weights version, one episode's steps, bit-exact
-    /// verification by re-simulation, or a repaired copy of a truncated file.
+    /// verification by re-simulation, or a repaired copy of a truncated or damaged file.
     Replay(replay::ReplayArgs),
     /// Run the paper's sweep (every k × seed × {mlp, nervenet, individual --head mlp,
     /// individual}) through the normal pipeline, resumably, then write its report.

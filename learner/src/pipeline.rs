@@ -316,20 +316,26 @@ impl Book {
         if slot >= self.slots {
             return Err(Refused::drop(Reject::Actor(h.actor)));
         }
+        let first = slot * self.envs_per_actor;
+        // A malformed sample (magic, layout, run, shape, length) says nothing about any actor.
+        let checked = h.check(self.tag, version, first, shape, payload);
+        if let Err(why) = &checked
+            && !matches!(why, Reject::NonFinite(_) | Reject::Version { .. })
+        {
+            return Err(Refused::drop(why.clone()));
+        }
         if h.incarnation < self.current[slot] {
             return Err(Refused::drop(Reject::Incarnation {
                 got: h.incarnation,
                 current: self.current[slot],
             }));
         }
-        let first = slot * self.envs_per_actor;
         let follows = h.incarnation == self.used[slot];
         let expected = if follows { self.taken[slot] } else { 0 };
-        // A rollout numbered as the next one of the slot's actor: refusing it leaves that
-        // actor's envs ahead of the cursors, since it never sends it again.
-        let next = h.seq == expected;
-        if let Err(why) = h.check(self.tag, version, first, shape, payload) {
-            return Err(if next {
+        // A well-formed rollout numbered as the next one of the slot's actor: refusing it leaves
+        // that actor's envs ahead of the cursors, since it never sends it again.
+        if let Err(why) = checked {
+            return Err(if h.seq == expected {
                 Refused::restart(why)
             } else {
                 Refused::drop(why)

@@ -14,7 +14,7 @@
 
 use crate::config::PpoConfig;
 use ganglion_common::env::ObsLayout;
-use ganglion_common::nn::{Adam, Float, grad_norm};
+use ganglion_common::nn::{Adam, Float, clip_scale, grad_norm};
 use ganglion_common::norm::{Normaliser, RunningStats};
 use ganglion_common::policy::{Forward, Policy, entropy, log_prob, log_prob_backward};
 use ganglion_common::rng::{Rng, derive_seed};
@@ -483,12 +483,6 @@ pub fn update(
     state.step += batch as u64;
     state.iteration += 1;
     stats
-}
-
-/// The factor that clips a gradient of global norm `norm` to at most `max_norm` (as
-/// `clip_grad_norm`).
-fn clip_scale(norm: f64, max_norm: f64) -> Option<f32> {
-    (norm > max_norm).then(|| (max_norm / (norm + 1e-6)) as f32)
 }
 
 /// Fisher-Yates with the learner's stream.

@@ -21,6 +21,10 @@ const POLL: Duration = Duration::from_millis(20);
 /// A slot whose actor dies this soon after starting, this many times in a row, fails the run.
 const QUICK_DEATH: Duration = Duration::from_secs(2);
 const QUICK_DEATHS: u32 = 3;
+/// A slot whose actor is told to restart this many times in a row, each within
+/// [`TOLD_WINDOW`] of starting, fails the run.
+const TOLD_RESTARTS: u32 = 5;
+const TOLD_WINDOW: Duration = Duration::from_secs(10);
 /// How long actors get to exit after the stop event before they are killed.
 const STOP_GRACE: Duration = Duration::from_secs(3);
 
@@ -113,6 +117,43 @@ struct Slot {
     incarnation: u32,
     started: Instant,
     quick_deaths: u32,
+    /// Restarts the learner asked for in a row, each soon after the actor started.
+    told_restarts: u32,
+}
+
+impl Slot {
+    /// Counts the death of slot `i`'s actor; the reason to fail the run, if it is one.
+    ///
+    /// An actor the learner told to restart did nothing wrong, so it is not a crash; but one
+    /// whose rollouts keep being refused right after it starts would be respawned forever.
+    fn count_death(&mut self, i: usize, status: ExitStatus) -> Option<String> {
+        let lived = self.started.elapsed();
+        if status.code() == Some(i32::from(wire::RESTART_EXIT_CODE)) {
+            self.told_restarts = if lived < TOLD_WINDOW {
+                self.told_restarts + 1
+            } else {
+                1
+            };
+            return (self.told_restarts >= TOLD_RESTARTS).then(|| {
+                format!(
+                    "actor {i} was told to restart {TOLD_RESTARTS} times in a row, each within {} s of starting: the learner keeps refusing its rollouts",
+                    TOLD_WINDOW.as_secs()
+                )
+            });
+        }
+        self.quick_deaths = if lived < QUICK_DEATH {
+            self.quick_deaths + 1
+        } else {
+            0
+        };
+        (self.quick_deaths >= QUICK_DEATHS).then(|| {
+            format!(
+                "actor {i} died {QUICK_DEATHS} times within {} s of starting (last: {})",
+                QUICK_DEATH.as_secs(),
+                describe(status)
+            )
+        })
+    }
 }
 
 fn spawn(l: &Launch, slot: usize, incarnation: u32) -> std::io::Result<Child> {
@@ -166,6 +207,7 @@ fn supervise(
             incarnation: l.first_incarnation,
             started: Instant::now(),
             quick_deaths: 0,
+            told_restarts: 0,
         })
         .collect();
     if l.spawn {
@@ -192,21 +234,8 @@ fn supervise(
             });
             // Dead-node detection: release what the dead actor held in shared memory.
             let _ = node.try_cleanup_dead_nodes();
-            // An actor the learner told to restart did nothing wrong.
-            let told = status.code() == Some(i32::from(wire::RESTART_EXIT_CODE));
-            s.quick_deaths = if told {
-                s.quick_deaths
-            } else if s.started.elapsed() < QUICK_DEATH {
-                s.quick_deaths + 1
-            } else {
-                0
-            };
-            if s.quick_deaths >= QUICK_DEATHS {
-                let _ = tx.send(Event::Failed(format!(
-                    "actor {i} died {QUICK_DEATHS} times within {} s of starting (last: {})",
-                    QUICK_DEATH.as_secs(),
-                    describe(status)
-                )));
+            if let Some(why) = s.count_death(i, status) {
+                let _ = tx.send(Event::Failed(why));
                 stop_all(&mut slots, &notifier);
                 return;
             }

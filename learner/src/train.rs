@@ -391,7 +391,7 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         ck.ret_acc.len(),
         r.envs
     );
-    let tracker = EnvTracker::load(&ck, r.envs, env.action_dim())
+    let tracker = EnvTracker::load(&ck, r.envs, env.action_dim(), policy.obs_dim)
         .map_err(|e| anyhow::anyhow!("{}: {e}", ck_path.display()))?;
     state.params = ck.params;
     state.adam = ck.adam;

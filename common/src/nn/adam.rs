@@ -68,9 +68,14 @@ pub fn grad_norm(grads: &[f32]) -> f64 {
 /// Scales `grads` so their global norm is at most `max_norm`; returns the norm before.
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f64) -> f64 {
     let norm = grad_norm(grads);
-    if norm > max_norm {
-        let s = (max_norm / (norm + 1e-6)) as f32;
+    if let Some(s) = clip_scale(norm, max_norm) {
         grads.iter_mut().for_each(|g| *g *= s);
     }
     norm
+}
+
+/// The factor that brings a gradient of norm `norm` down to `max_norm`, or `None` when it is
+/// within it (an infinite `max_norm` never clips).
+pub fn clip_scale(norm: f64, max_norm: f64) -> Option<f32> {
+    (norm > max_norm).then(|| (max_norm / (norm + 1e-6)) as f32)
 }

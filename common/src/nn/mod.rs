@@ -18,7 +18,7 @@ mod simd;
 pub(crate) use ops::fit;
 pub use ops::{gemm, matmul_flops};
 
-pub use adam::{Adam, clip_grad_norm, grad_norm};
+pub use adam::{Adam, clip_grad_norm, clip_scale, grad_norm};
 pub use float::Float;
 pub use graph::{GraphShape, PropCache, Propagation};
 pub use gru::{Gru, GruCache};

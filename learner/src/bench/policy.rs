@@ -43,7 +43,7 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
     let kind = EnvKind::Pr2;
     let cfg = PpoConfig::default();
     let n_envs = 8;
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = crate::cpu::cores();
     let peak = faer_peak_gflops(1);
     let peak_all = faer_peak_gflops(cores);
     let mut rows = Vec::new();

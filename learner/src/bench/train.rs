@@ -23,10 +23,6 @@ const MODES: [(&str, &[&str], usize); 4] = [
     ("two_actors", &["--actors", "2", "--envs-per-actor", "4"], 1),
 ];
 
-fn cores() -> f64 {
-    std::thread::available_parallelism().map_or(1, |n| n.get()) as f64
-}
-
 pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
     anyhow::ensure!(iterations > 0, "--iterations must be at least 1");
     let exe = std::env::current_exe()?;
@@ -81,13 +77,13 @@ pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
         let summary = TrainSummary::from_stdout(&String::from_utf8_lossy(&run.stdout))
             .with_context(|| format!("bench train {key}"))?;
         let sps = summary.steps_per_s;
-        let util = cpu / (wall * cores());
+        let util = cpu / (wall * crate::cpu::cores() as f64);
         out[format!("{key}_steps_per_s")] = json!(sps);
         out[format!("{key}_cpu_utilisation")] = json!(util);
         lines.push(format!(
             "{key:<11} {sps:>8.0} steps/s  cpu {:>5.1} % of {} cores  1M steps ≈ {:.1} min",
             100.0 * util,
-            cores(),
+            crate::cpu::cores() as f64,
             1e6 / sps / 60.0
         ));
     }

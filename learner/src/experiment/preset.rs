@@ -65,11 +65,8 @@ pub fn preset(name: &str) -> anyhow::Result<Preset> {
 /// The observation set a run of `env` used when its config.toml names none: the only one
 /// there was before `--obs`.
 pub fn default_obs(env: &str) -> &'static str {
-    if env == "centipede" {
-        "nervenet"
-    } else {
-        "jacobian"
-    }
+    env.parse::<ganglion_common::env::EnvKind>()
+        .map_or("jacobian", |k| k.default_obs().name())
 }
 
 /// One run of the sweep.

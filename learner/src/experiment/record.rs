@@ -35,7 +35,7 @@ pub struct RunTime {
 impl RunTime {
     /// Adds one start, measured by a `cpu::CpuClock`, of a binary of `revision`.
     pub fn add(&mut self, u: &CpuUse, revision: &str) {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let cores = crate::cpu::cores() as f64;
         self.others_cpu_s = if self.starts == 0 {
             u.others_cpu_s
         } else {
@@ -225,7 +225,7 @@ mod tests {
         t.add(&start(10.0, Some(1.0)), "aaa");
         t.add(&start(30.0, Some(3.0)), "aaa");
         assert_eq!((t.wall_s, t.starts, t.revisions.len()), (40.0, 2, 1));
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let cores = crate::cpu::cores() as f64;
         let share = t.others_share().expect("measured");
         assert!((share - 4.0 / (40.0 * cores)).abs() < 1e-12, "{share}");
         // One start without /proc/stat makes the whole run unmeasured; a second binary is kept.
