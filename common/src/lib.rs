@@ -10,6 +10,7 @@
 //! - [`record`]: MCAP recordings of every episode, and reading them back;
 //! - [`rollout`]: collection into flat rollout buffers;
 //! - [`run`]: the run folder's files every process of a run reads;
+//! - [`trained`]: a trained policy read back from its checkpoint, ready to act;
 //! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent;
 //! - [`wire`]: the iceoryx2 services, headers and checks between learner and actors;
 //! - [`rng`]: the deterministic random streams every seed goes through.
@@ -28,6 +29,7 @@ pub mod robot;
 pub mod rollout;
 pub mod run;
 pub mod signals;
+pub mod trained;
 pub mod wire;
 
 /// The everyday types.

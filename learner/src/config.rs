@@ -3,6 +3,7 @@
 
 use ganglion_common::knob::{KnobError, Limit};
 use ganglion_common::run::toml_error;
+use ganglion_common::trained::NormSettings;
 use serde::{Deserialize, Serialize};
 
 /// PPO settings. Defaults follow NerveNet and CleanRL's continuous PPO (design.md). Every knob
@@ -84,6 +85,7 @@ pub mod ranges {
 
 impl Default for PpoConfig {
     fn default() -> Self {
+        let norm = NormSettings::default();
         PpoConfig {
             steps_per_iter: 2048,
             epochs: 10,
@@ -97,9 +99,9 @@ impl Default for PpoConfig {
             ent_coef: 0.0,
             max_grad_norm: Limit::At(0.5),
             norm_adv: true,
-            norm_obs: true,
-            obs_clip: Limit::At(10.0),
-            obs_std_floor: 0.0,
+            norm_obs: norm.norm_obs,
+            obs_clip: norm.obs_clip,
+            obs_std_floor: norm.obs_std_floor,
             adam_eps: 1e-5,
             scale_rewards: true,
             checkpoint_every: 50,
@@ -154,15 +156,12 @@ impl PpoConfig {
         &self,
         stats: &ganglion_common::norm::RunningStats,
     ) -> ganglion_common::norm::Normaliser {
-        if self.norm_obs {
-            stats.normaliser(self.obs_clip.bound() as f32, self.obs_std_floor)
-        } else {
-            ganglion_common::norm::Normaliser {
-                mean: vec![0.0; stats.dim()],
-                inv_std: vec![1.0; stats.dim()],
-                clip: f32::INFINITY,
-            }
+        NormSettings {
+            norm_obs: self.norm_obs,
+            obs_clip: self.obs_clip,
+            obs_std_floor: self.obs_std_floor,
         }
+        .normaliser(stats)
     }
 
     /// Steps per env per iteration, rounded up so an iteration is never short.

@@ -1,13 +1,12 @@
 //! `eval`: offline evaluation of a checkpoint with the deterministic mean action.
 
-use crate::run::RunFile;
 use anyhow::Context;
-use ganglion_common::checkpoint;
 use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::metrics::EvalSummary;
 use ganglion_common::policy::Policy;
 use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
 use ganglion_common::rng::derive_seed;
+use ganglion_common::trained::TrainedPolicy;
 use std::path::Path;
 
 /// Stream key of evaluation episode seeds, distinct from every training stream.
@@ -32,24 +31,11 @@ pub fn run(
     as_json: bool,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
-    let meta = checkpoint::read_meta(path)?;
-    let run = RunFile::from_toml(
-        &meta.config,
-        &format!("{}: metadata 'config'", path.display()),
-    )?;
-    let env_spec = run.env_spec()?;
+    let trained = TrainedPolicy::load(path).with_context(|| "cannot evaluate")?;
+    let (meta, env_spec, policy, norm) =
+        (&trained.meta, trained.env, &trained.policy, &trained.norm);
     let kind = env_spec.kind;
     let probe = env_spec.make();
-    let policy = Policy::new(
-        run.spec()?,
-        probe.graph(),
-        probe.layout(),
-        probe.action_dim(),
-    )
-    .map_err(anyhow::Error::msg)?;
-    let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
-        .with_context(|| "cannot evaluate")?;
-    let norm = run.ppo.normaliser(&ck.obs_stats);
     let mut rec = match record {
         Some(dir) => Some(Recorder::new(
             RecorderConfig {
@@ -68,7 +54,7 @@ pub fn run(
     };
     let mut results = Vec::with_capacity(episodes);
     let mut next = 0usize;
-    let version = ck.meta.iteration;
+    let version = meta.iteration;
     while next < episodes {
         let n = BATCH.min(episodes - next);
         let batch = Batch {
@@ -79,9 +65,9 @@ pub fn run(
         };
         results.extend(run_batch(
             env_spec,
-            &policy,
-            &ck.params,
-            &norm,
+            policy,
+            &trained.params,
+            norm,
             batch,
             rec.as_mut(),
         ));

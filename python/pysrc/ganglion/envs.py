@@ -1,0 +1,109 @@
+"""``ganglion.make``: ganglion's tasks as Gymnasium envs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from ganglion import _native
+
+# The largest seed drawn when reset() is called without one (Rust seeds are u64).
+_SEED_BOUND = 2**63
+
+
+def env_id(env: str) -> str:
+    """The Gymnasium id ganglion registers for task ``env``: ``ganglion/<env>-v0``."""
+    return f"ganglion/{env}-v0"
+
+
+def register_all() -> None:
+    """Registers every task with Gymnasium, so ``gymnasium.make("ganglion/pr2-v0")`` works.
+    No ``max_episode_steps``: the tasks truncate at their own time limit."""
+    for name in _native.env_names():
+        if env_id(name) not in gymnasium.registry:
+            gymnasium.register(id=env_id(name), entry_point="ganglion.envs:GanglionEnv", kwargs={"env": name})
+
+
+def make(env: str, obs: str | None = None, render_mode: str | None = None, **task: Any) -> gymnasium.Env:
+    """A ``gymnasium.Env`` of task ``env`` ("pr2" or "centipede") with observation set ``obs``
+    (the task's default when None; see ``ganglion.obs_sets(env)``), made through
+    ``gymnasium.make`` (so it has a spec and Gymnasium's order and API checks;
+    ``env.unwrapped`` is the :class:`GanglionEnv`).
+
+    The tasks take no further settings yet; any ``task`` keyword is refused by name.
+    """
+    if task:
+        raise ValueError(f"{env}: unknown task setting(s) {', '.join(sorted(task))} (this task takes none)")
+    if env not in _native.env_names():
+        raise ValueError(f"unknown env {env!r} ({' or '.join(_native.env_names())})")
+    register_all()
+    return gymnasium.make(env_id(env), obs=obs, render_mode=render_mode)
+
+
+class GanglionEnv(gymnasium.Env):
+    """One ganglion env. ``reset(seed=S)`` gives exactly the episode Rust's ``reset(S)`` gives.
+
+    Observations are raw (unnormalised) float32: the per-node slices of ``self.graph``
+    concatenated in node order. Actions are clipped to the actuators' control range by the
+    env itself. The time limit is the task's own (``truncated``); Gymnasium's ``TimeLimit`` is
+    not needed. ``info`` carries ``diverged`` and the task's measures: pr2 ``distance`` (end to
+    target, m; ``final_distance`` at the end), centipede ``x_position`` (m; ``forward_speed``,
+    m/s over the episode, at the end).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, env: str = "pr2", obs: str | None = None, render_mode: str | None = None):
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not offered (record MCAP files with eval --record instead)")
+        self._env = _native.Env(env, obs)
+        self.render_mode = None
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), np.float32)
+        self.action_space = spaces.Box(self._env.action_low, self._env.action_high, dtype=np.float32)
+        self.spec_name = env
+        self._x0 = 0.0
+
+    @property
+    def graph(self) -> dict:
+        """The joint graph: ``nodes`` (each with name, type, actuator, joint, parent,
+        ``obs_slice`` = (start, stop) of the flat observation, and ``obs_fields``),
+        ``edges`` as (parent, child) node indices, ``node_types``, ``obs_dim``, ``action_dim``."""
+        return self._env.graph
+
+    @property
+    def native(self) -> _native.Env:
+        """The Rust env (link poses, target, obs description)."""
+        return self._env
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(0, _SEED_BOUND))
+        elif not 0 <= seed < 2**64:
+            raise ValueError(f"seed = {seed} is not a u64")
+        obs = self._env.reset(seed)
+        self._x0 = self._env.task_metric
+        return obs, self._info(done=False)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float32).reshape(-1)
+        obs, reward, terminated, truncated, diverged = self._env.step(np.ascontiguousarray(a))
+        info = self._info(done=terminated or truncated)
+        info["diverged"] = diverged
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _info(self, done: bool) -> dict:
+        m = self._env.task_metric
+        info: dict[str, Any] = {"diverged": False}
+        if self._env.name == "pr2":
+            info["distance"] = m
+            if done:
+                info["final_distance"] = m
+        else:
+            info["x_position"] = m
+            if done and self._env.t > 0:
+                info["forward_speed"] = (m - self._x0) / (self._env.t * self._env.dt)
+        return info
