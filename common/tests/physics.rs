@@ -1,12 +1,13 @@
 //! Physics fidelity: the rapier multibody against analytic answers and MuJoCo's semantics.
 
 use ganglion_common::env::{Centipede, CentipedeConfig, Env, Pr2Config, Pr2Reach};
-use ganglion_common::robot::{Robot, Sim, SimInit, SimSettings};
+use ganglion_common::robot::{FrictionRule, Robot, Sim, SimInit, SimSettings};
 
 /// The settings both robots run at: 0.01 s steps, one solver iteration.
 const SETTINGS: SimSettings = SimSettings {
     dt: 0.01,
     solver_iterations: 1,
+    friction: FrictionRule::Average,
 };
 
 /// A sphere of radius 0.1 m and density 1000 on a hinge about z, 0.3 m from the axis.

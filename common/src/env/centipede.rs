@@ -3,7 +3,7 @@
 use super::core::{Core, env_common, put};
 use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
 use crate::rng::{Rng, derive_seed};
-use crate::robot::{JointGraph, NodeType, Pose3, Robot, SimInit, SimSettings};
+use crate::robot::{FrictionRule, JointGraph, NodeType, Pose3, Robot, SimInit, SimSettings};
 use std::sync::Arc;
 
 /// Settings of the walker task; the defaults are NerveNet's for six legs.
@@ -85,6 +85,7 @@ impl Centipede {
         let settings = SimSettings {
             dt: model.timestep as f32,
             solver_iterations: cfg.solver_iterations,
+            friction: FrictionRule::Average,
         };
         let n_links = robot.articulation.links.len();
         let obs = vec![0.0; layout.dim];

@@ -3,7 +3,9 @@
 use super::core::{Core, env_common, put};
 use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
 use crate::rng::{Rng, derive_seed};
-use crate::robot::{JointGraph, NodeId, NodeType, Pose3, Robot, Sim, SimInit, SimSettings};
+use crate::robot::{
+    FrictionRule, JointGraph, NodeId, NodeType, Pose3, Robot, Sim, SimInit, SimSettings,
+};
 use std::sync::Arc;
 
 /// Settings of the reach task.
@@ -64,13 +66,14 @@ impl Pr2Reach {
             .link_of_body(model.sites[site].body)
             .expect("end site body is on a link");
         let p = model.sites[site].pos;
-        let end_site = (link, [off[0] + p[0], off[1] + p[1], off[2] + p[2]]);
+        let end_site = (link, off.point(p));
         let layout = ObsLayout::new(&robot.graph, |id| {
             fields(cfg.obs, robot.graph.nodes()[id.index()].ty)
         });
         let settings = SimSettings {
             dt: model.timestep as f32,
             solver_iterations: cfg.solver_iterations,
+            friction: FrictionRule::Average,
         };
         let obs = vec![0.0; layout.dim];
         let core = Core::new(robot, settings, FRAME_SKIP);

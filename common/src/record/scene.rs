@@ -1,9 +1,9 @@
 //! Foxglove messages of a robot: its link shapes (`/scene`) and link poses (`/tf`).
 
-use crate::robot::{Pose3, Robot, Shape};
+use crate::robot::{Frame, Pose3, Robot, Shape};
 use foxglove::messages::{
-    Color, CylinderPrimitive, FrameTransform, FrameTransforms, Pose, Quaternion, SceneEntity,
-    SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, Pose, Quaternion,
+    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
 
 /// Envs of one file are laid out side by side, this far apart along y.
@@ -76,49 +76,50 @@ pub fn scene(robot: &Robot, env: u32, target: Option<[f32; 3]>, t_ns: u64) -> Sc
     for i in art.shown_links() {
         let link = &art.links[i];
         let (mut cylinders, mut spheres) = (Vec::new(), Vec::new());
-        for &(body, off) in &link.frames {
-            for &g in &robot.model.bodies[body].geoms {
+        let mut cubes = Vec::new();
+        for (body, off) in &link.frames {
+            for &g in &robot.model.bodies[*body].geoms {
                 let geom = &robot.model.geoms[g];
-                let at = |p: [f64; 3]| {
-                    [
-                        off[0] + geom.pos[0] + p[0],
-                        off[1] + geom.pos[1] + p[1],
-                        off[2] + geom.pos[2] + p[2],
-                    ]
-                };
+                let gf = off.compose(&Frame::new(geom.pos, geom.quat));
                 let c = Some(color(geom.rgba));
+                let posed = |size: [f64; 3]| {
+                    let [w, x, y, z] = gf.rot;
+                    (
+                        Some(Pose {
+                            position: Some(v3(gf.pos)),
+                            orientation: Some(Quaternion { x, y, z, w }),
+                        }),
+                        Some(v3(size)),
+                    )
+                };
                 match geom.shape {
-                    Shape::Sphere { radius } => spheres.push(sphere(at([0.0; 3]), radius, c)),
+                    Shape::Sphere { radius } => spheres.push(sphere(gf.pos, radius, c)),
                     Shape::Capsule { from, to, radius } => {
-                        let (a, b) = (at(from), at(to));
-                        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                        let mid = [
-                            (a[0] + b[0]) / 2.0,
-                            (a[1] + b[1]) / 2.0,
-                            (a[2] + b[2]) / 2.0,
-                        ];
-                        let rot = if len > 0.0 {
-                            z_to([d[0] / len, d[1] / len, d[2] / len])
-                        } else {
-                            identity()
-                        };
+                        let (a, b) = (gf.point(from), gf.point(to));
+                        cylinders.push(segment(a, b, radius, c));
+                        spheres.push(sphere(a, radius, c));
+                        spheres.push(sphere(b, radius, c));
+                    }
+                    Shape::Cylinder {
+                        half_length,
+                        radius,
+                    } => {
+                        let (pose, size) = posed([2.0 * radius, 2.0 * radius, 2.0 * half_length]);
                         cylinders.push(CylinderPrimitive {
-                            pose: Some(Pose {
-                                position: Some(v3(mid)),
-                                orientation: Some(rot),
-                            }),
-                            size: Some(Vector3 {
-                                x: 2.0 * radius,
-                                y: 2.0 * radius,
-                                z: len,
-                            }),
+                            pose,
+                            size,
                             bottom_scale: 1.0,
                             top_scale: 1.0,
                             color: c,
                         });
-                        spheres.push(sphere(a, radius, c));
-                        spheres.push(sphere(b, radius, c));
+                    }
+                    Shape::Box { half } => {
+                        let (pose, size) = posed(half.map(|h| 2.0 * h));
+                        cubes.push(CubePrimitive {
+                            pose,
+                            size,
+                            color: c,
+                        });
                     }
                     Shape::Plane => {}
                 }
@@ -131,6 +132,7 @@ pub fn scene(robot: &Robot, env: u32, target: Option<[f32; 3]>, t_ns: u64) -> Sc
             frame_locked: true,
             cylinders,
             spheres,
+            cubes,
             ..Default::default()
         });
     }
@@ -153,6 +155,36 @@ pub fn scene(robot: &Robot, env: u32, target: Option<[f32; 3]>, t_ns: u64) -> Sc
     SceneUpdate {
         deletions: Vec::new(),
         entities,
+    }
+}
+
+/// A cylinder of radius `radius` from `a` to `b`.
+fn segment(a: [f64; 3], b: [f64; 3], radius: f64, color: Option<Color>) -> CylinderPrimitive {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    let mid = [
+        (a[0] + b[0]) / 2.0,
+        (a[1] + b[1]) / 2.0,
+        (a[2] + b[2]) / 2.0,
+    ];
+    let rot = if len > 0.0 {
+        z_to([d[0] / len, d[1] / len, d[2] / len])
+    } else {
+        identity()
+    };
+    CylinderPrimitive {
+        pose: Some(Pose {
+            position: Some(v3(mid)),
+            orientation: Some(rot),
+        }),
+        size: Some(Vector3 {
+            x: 2.0 * radius,
+            y: 2.0 * radius,
+            z: len,
+        }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color,
     }
 }
 

@@ -4,16 +4,20 @@
 //! The built-in robots are embedded at compile time, so the binaries never look for asset files.
 
 mod articulation;
+mod centipede_gen;
+pub mod frame;
 mod graph;
 mod mjcf;
 mod model;
 mod sim;
 
 pub use articulation::{Articulation, Link};
+pub use centipede_gen::centipede_xml;
+pub use frame::Frame;
 pub use graph::{JointGraph, Node, NodeId, NodeType};
 pub use mjcf::{MjcfError, load_file, parse};
 pub use model::{Actuator, Body, Geom, Joint, JointKind, Model, Shape, Site};
-pub use sim::{Pose3, Sim, SimInit, SimSettings};
+pub use sim::{FrictionRule, Pose3, Sim, SimInit, SimSettings};
 
 use std::path::Path;
 
@@ -37,7 +41,8 @@ pub struct Robot {
     pub model: Model,
     pub articulation: Articulation,
     pub graph: JointGraph,
-    /// Every hinge joint (model index), in document order: the DoF order of [`Sim`].
+    /// Every one-DoF joint (model index; hinges and slides), in document order: the DoF order
+    /// of [`Sim`].
     pub hinges: Vec<usize>,
     /// For each actuator, its index into `hinges`.
     pub actuator_hinge: Vec<usize>,
@@ -82,7 +87,7 @@ impl Robot {
             ));
         }
         let hinges: Vec<usize> = (0..model.joints.len())
-            .filter(|&j| model.joints[j].kind == JointKind::Hinge)
+            .filter(|&j| model.joints[j].kind != JointKind::Free)
             .collect();
         let actuator_hinge = model
             .actuators
@@ -128,21 +133,32 @@ impl Robot {
         }
     }
 
-    /// The rest pose: every hinge at the point of its range nearest 0 (so CentipedeSix's
-    /// ankles start at 30°; NerveNet's XML starts them at 0, outside their range).
+    /// The rest pose: every joint at the point of its range nearest its `ref` (MuJoCo's
+    /// qpos0, 0 unless given; so CentipedeSix's ankles start at 30°, where NerveNet's XML
+    /// starts them at 0, outside their range).
     pub fn rest_q(&self) -> Vec<f64> {
         self.hinges
             .iter()
             .map(|&j| {
-                self.model.joints[j]
+                let joint = &self.model.joints[j];
+                joint
                     .range
-                    .map_or(0.0, |[lo, hi]| 0.0f64.clamp(lo, hi))
+                    .map_or(joint.reference, |[lo, hi]| joint.reference.clamp(lo, hi))
             })
             .collect()
     }
 
-    /// Articulation link carrying model body `body`, with the body frame's offset in it.
-    pub fn link_of_body(&self, body: usize) -> Option<(usize, [f64; 3])> {
+    /// MuJoCo's qpos0 of each joint in [`Robot::hinges`] order: its `ref`, where the XML
+    /// places the bodies.
+    pub fn reference_q(&self) -> Vec<f64> {
+        self.hinges
+            .iter()
+            .map(|&j| self.model.joints[j].reference)
+            .collect()
+    }
+
+    /// Articulation link carrying model body `body`, with the body frame in it.
+    pub fn link_of_body(&self, body: usize) -> Option<(usize, Frame)> {
         self.articulation.body_link.get(body).copied().flatten()
     }
 }

@@ -5,10 +5,14 @@
 //! links it joins, which projects to exactly that generalized force on the hinge's DoF. MJCF
 //! damping and armature go into rapier's per-DoF `damping` and `armature` (both implicit in the
 //! augmented mass matrix); every other DoF's damping is set to 0, so rapier's default 0.1 never
-//! applies.
+//! applies. A slide takes its force at the anchor point on both links. Springs (MJCF
+//! `stiffness`) are explicit generalized forces, recomputed before every physics step.
+//! Joint positions are MuJoCo's `qpos`: rapier's joint coordinate plus the joint's `ref`.
+
+mod build;
 
 use super::Robot;
-use super::model::Shape;
+use build::v3;
 use rapier3d::prelude::*;
 
 /// Solver settings of a simulated robot.
@@ -18,6 +22,18 @@ pub struct SimSettings {
     pub dt: f32,
     /// rapier's soft-TGS solver iterations per step (rapier's default is 4).
     pub solver_iterations: usize,
+    /// How a robot geom's friction meets the floor's.
+    pub friction: FrictionRule,
+}
+
+/// How two geoms' friction coefficients combine in a contact.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrictionRule {
+    /// rapier's default, the mean of the two: what the pr2 and centipede tasks have always
+    /// used, kept so their trajectories stay the same.
+    Average,
+    /// MuJoCo's: the larger of the two, and none when both geoms have `condim` 1.
+    MuJoCo,
 }
 
 /// The initial state of an episode.
@@ -47,17 +63,15 @@ pub struct Sim {
     pub world: PhysicsWorld,
     /// rapier body of each articulation link.
     link_bodies: Vec<RigidBodyHandle>,
-    /// Per hinge (in `Robot::hinges` order): its child link and DoF index.
-    hinge_link: Vec<usize>,
+    /// Per hinge or slide (in `Robot::hinges` order): where it acts, its DoF index.
+    hinges: Vec<HingeSite>,
     hinge_dof: Vec<usize>,
-    /// Hinge axis in its child link's frame.
-    hinge_axis: Vec<Vector>,
-    /// Hinge anchor in its child link's frame.
-    hinge_anchor: Vec<Vector>,
-    /// The dynamic parent body that takes the reaction torque (none for the fixed world).
-    hinge_parent: Vec<Option<RigidBodyHandle>>,
     /// Multibody link id of each hinge's child link.
     hinge_link_id: Vec<usize>,
+    /// Spring stiffness and rest position per hinge.
+    springs: Vec<(f32, f32)>,
+    /// MJCF `ref` per hinge: qpos = rapier coordinate + ref.
+    reference: Vec<f64>,
     multibody: MultibodyIndex,
     /// Generalized torque per hinge, N·m, re-applied along the moving axes every step.
     torques: Vec<f32>,
@@ -65,172 +79,57 @@ pub struct Sim {
     pub floor: Option<ColliderHandle>,
 }
 
-fn v3(a: [f64; 3]) -> Vector {
-    Vector::new(a[0] as f32, a[1] as f32, a[2] as f32)
-}
-
-fn shape_of(shape: &Shape, pos: [f64; 3], offset: [f64; 3]) -> Option<SharedShape> {
-    let o = v3(offset) + v3(pos);
-    match *shape {
-        Shape::Sphere { radius } => Some(SharedShape::ball(radius as f32)),
-        Shape::Capsule { from, to, radius } => Some(SharedShape::capsule(
-            v3(from) + o,
-            v3(to) + o,
-            radius as f32,
-        )),
-        Shape::Plane => None,
-    }
+/// Where one hinge or slide acts: its child link, its axis and anchor in that link, and the
+/// dynamic parent body that takes the reaction (none for the fixed world).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct HingeSite {
+    link: usize,
+    axis: Vector,
+    anchor: Vector,
+    parent: Option<RigidBodyHandle>,
+    slide: bool,
 }
 
 impl Sim {
     /// Builds a fresh world holding `robot` in the state `init`.
     pub fn new(robot: &Robot, settings: SimSettings, init: &SimInit) -> Self {
         let model = &robot.model;
-        let art = &robot.articulation;
         let mut world = PhysicsWorld::new();
         world.gravity = v3(model.gravity);
         world.integration_parameters.dt = settings.dt;
         world.integration_parameters.num_solver_iterations = settings.solver_iterations;
         // No fast-moving thin bodies here; CCD would only cost time.
         world.integration_parameters.max_ccd_substeps = 0;
-
-        // Contacts are simulated against the floor plane only (no robot here touches itself),
-        // so a geom gets a collider only if it can touch the floor; others give mass only.
-        let floor_geom = model.bodies[0]
-            .geoms
-            .iter()
-            .map(|&g| &model.geoms[g])
-            .find(|g| g.shape == Shape::Plane && g.collides());
-        let touches_floor = |g: &super::Geom| {
-            floor_geom.is_some_and(|f| {
-                (g.contype & f.conaffinity) != 0 || (f.contype & g.conaffinity) != 0
-            })
-        };
-        let mut link_bodies = Vec::with_capacity(art.links.len());
-        for (li, link) in art.links.iter().enumerate() {
-            let mut pos = v3(link.world_pos0);
-            let builder = if li == 0 && !art.free_base {
-                RigidBodyBuilder::fixed()
-            } else {
-                if li == 0 {
-                    pos += v3(init.root_pos_offset);
-                }
-                RigidBodyBuilder::dynamic().can_sleep(false)
-            };
-            let mut builder = builder.translation(pos);
-            if li == 0
-                && let Some([w, x, y, z]) = init.root_rot
-            {
-                let q = Rotation::from_xyzw(x as f32, y as f32, z as f32, w as f32).normalize();
-                builder = builder.rotation(q.to_scaled_axis());
-            }
-            // Geoms that never touch anything contribute mass only.
-            let mut mass = MassProperties::default();
-            for &(body, offset) in &link.frames {
-                for &g in &model.bodies[body].geoms {
-                    let geom = &model.geoms[g];
-                    if touches_floor(geom) {
-                        continue;
-                    }
-                    if let Some(shape) = shape_of(&geom.shape, geom.pos, offset) {
-                        let mut mp = shape.mass_properties(geom.density as f32);
-                        if let Shape::Sphere { .. } = geom.shape {
-                            mp =
-                                mp.transform_by(&Pose::from_translation(v3(offset) + v3(geom.pos)));
-                        }
-                        mass += mp;
-                    }
-                }
-            }
-            let handle = world
-                .bodies
-                .insert(builder.additional_mass_properties(mass));
-            for &(body, offset) in &link.frames {
-                for &g in &model.bodies[body].geoms {
-                    let geom = &model.geoms[g];
-                    let Some(shape) = shape_of(&geom.shape, geom.pos, offset) else {
-                        continue;
-                    };
-                    if !touches_floor(geom) {
-                        continue;
-                    }
-                    let mut cb = ColliderBuilder::new(shape)
-                        .density(geom.density as f32)
-                        .friction(geom.friction as f32)
-                        .collision_groups(groups(geom.contype, geom.conaffinity))
-                        .user_data(li as u128);
-                    if let Shape::Sphere { .. } = geom.shape {
-                        cb = cb.translation(v3(offset) + v3(geom.pos));
-                    }
-                    world
-                        .colliders
-                        .insert_with_parent(cb, handle, &mut world.bodies);
-                }
-            }
-            link_bodies.push(handle);
-        }
-
-        let mut floor = None;
-        if let Some(geom) = floor_geom {
-            {
-                let cb = ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
-                    .translation(v3(geom.pos))
-                    .friction(geom.friction as f32)
-                    .collision_groups(groups(geom.contype, geom.conaffinity))
-                    .user_data(u128::MAX);
-                floor = Some(world.colliders.insert(cb));
-            }
-        }
-
-        let mut hinge_link = vec![0; robot.hinges.len()];
-        let mut hinge_axis = vec![Vector::X; robot.hinges.len()];
-        let mut hinge_anchor = vec![Vector::ZERO; robot.hinges.len()];
-        let mut hinge_parent = vec![None; robot.hinges.len()];
-        for (li, link) in art.links.iter().enumerate().skip(1) {
-            let (Some(parent), Some(j)) = (link.parent, link.hinge) else {
-                continue;
-            };
-            let joint = &model.joints[j];
-            let axis = v3(joint.axis);
-            let mut b = RevoluteJointBuilder::new(axis)
-                .local_anchor1(v3(link.anchor_parent))
-                .local_anchor2(v3(link.anchor_child))
-                .contacts_enabled(false);
-            if let Some([lo, hi]) = joint.range {
-                b = b.limits([lo as f32, hi as f32]);
-            }
-            world
-                .multibody_joints
-                .insert(link_bodies[parent], link_bodies[li], b, true)
-                .expect("articulation links form a tree");
-            let h = robot
-                .hinges
-                .iter()
-                .position(|&x| x == j)
-                .expect("hinge listed");
-            hinge_link[h] = li;
-            hinge_axis[h] = axis;
-            hinge_anchor[h] = v3(link.anchor_child);
-            if parent != 0 || art.free_base {
-                hinge_parent[h] = Some(link_bodies[parent]);
-            }
-        }
-
+        let (link_bodies, floor) = build::bodies(robot, &settings, init, &mut world);
+        let hinges = build::joints(robot, &mut world, &link_bodies);
         let root = *world
             .multibody_joints
             .rigid_body_link(link_bodies[0])
             .expect("root link is in the multibody");
+        let n = robot.hinges.len();
+        let springs = robot
+            .hinges
+            .iter()
+            .map(|&j| {
+                let joint = &model.joints[j];
+                (joint.stiffness as f32, joint.springref as f32)
+            })
+            .collect();
+        let reference = robot
+            .hinges
+            .iter()
+            .map(|&j| model.joints[j].reference)
+            .collect();
         let mut sim = Sim {
             world,
             link_bodies,
-            hinge_link,
-            hinge_dof: vec![0; robot.hinges.len()],
-            hinge_axis,
-            hinge_anchor,
-            hinge_parent,
-            hinge_link_id: vec![0; robot.hinges.len()],
+            hinges,
+            hinge_dof: vec![0; n],
+            hinge_link_id: vec![0; n],
+            springs,
+            reference,
             multibody: root.multibody,
-            torques: vec![0.0; robot.hinges.len()],
+            torques: vec![0.0; n],
             floor,
         };
         sim.init_state(robot, init);
@@ -241,7 +140,8 @@ impl Sim {
         let n_hinges = robot.hinges.len();
         // Forward kinematics first settles the root type (fixed or free) and so the DoF count.
         self.forward_kinematics(false);
-        let hinge_link = self.hinge_link.clone();
+        let hinge_link: Vec<usize> = self.hinges.iter().map(|s| s.link).collect();
+        let reference = self.reference.clone();
         let link_bodies = self.link_bodies.clone();
         let mb = self.multibody_mut();
         let ndofs = mb.ndofs();
@@ -257,10 +157,15 @@ impl Sim {
             let dof = mb.link(link_id).expect("link").assembly_id();
             hinge_dof[h] = dof;
             hinge_link_id[h] = link_id;
-            disp[dof] = if init.q.is_empty() {
+            let q = if init.q.is_empty() {
                 rest[h]
             } else {
-                init.q.get(h).copied().unwrap_or(0.0)
+                init.q.get(h).copied().unwrap_or(reference[h])
+            };
+            disp[dof] = if reference[h] == 0.0 {
+                q
+            } else {
+                q - reference[h]
             } as f32;
         }
         mb.apply_displacements(&disp);
@@ -329,35 +234,65 @@ impl Sim {
         for b in &self.link_bodies {
             self.world.bodies[*b].reset_torques(false);
         }
+        for b in &self.link_bodies {
+            self.world.bodies[*b].reset_forces(false);
+        }
         for h in 0..self.torques.len() {
-            let tau = self.torques[h];
+            let mut tau = self.torques[h];
+            let (k, rest) = self.springs[h];
+            if k != 0.0 {
+                tau -= k * (self.q(h) - rest);
+            }
             if tau == 0.0 {
                 continue;
             }
-            let child = self.link_bodies[self.hinge_link[h]];
-            let axis_world = *self.world.bodies[child].rotation() * self.hinge_axis[h];
+            let site = self.hinges[h];
+            let child = self.link_bodies[site.link];
+            let pose = *self.world.bodies[child].position();
+            let axis_world = pose.rotation * site.axis;
             let t = axis_world * tau;
+            if site.slide {
+                // A force at one point on both links: no couple on the links above.
+                let at = pose * site.anchor;
+                self.world.bodies[child].add_force_at_point(t, at, false);
+                if let Some(parent) = site.parent {
+                    self.world.bodies[parent].add_force_at_point(-t, at, false);
+                }
+                continue;
+            }
             self.world.bodies[child].add_torque(t, false);
-            if let Some(parent) = self.hinge_parent[h] {
+            if let Some(parent) = site.parent {
                 self.world.bodies[parent].add_torque(-t, false);
             }
         }
         self.world.step();
     }
 
-    /// Hinge angle, radians.
+    /// Joint position (MuJoCo's qpos): radians for a hinge, metres for a slide.
     pub fn q(&self, h: usize) -> f32 {
         let mb = self.multibody();
-        mb.link(self.hinge_link_id[h])
-            .map_or(f32::NAN, |l| l.joint().coords()[3])
+        let i = if self.hinges[h].slide { 0 } else { 3 };
+        let c = mb
+            .link(self.hinge_link_id[h])
+            .map_or(f32::NAN, |l| l.joint().coords()[i]);
+        if self.reference[h] == 0.0 {
+            c
+        } else {
+            (c as f64 + self.reference[h]) as f32
+        }
     }
 
     /// Velocity of the world point `p` per unit velocity of hinge `h` (the Jacobian column
     /// axis × (p − anchor)), in m/s per rad/s.
+    /// A slide's column is its axis.
     pub fn hinge_point_jacobian(&self, h: usize, p: [f32; 3]) -> [f32; 3] {
-        let pose = self.world.bodies[self.link_bodies[self.hinge_link[h]]].position();
-        let axis = pose.rotation * self.hinge_axis[h];
-        let anchor = *pose * self.hinge_anchor[h];
+        let site = self.hinges[h];
+        let pose = self.world.bodies[self.link_bodies[site.link]].position();
+        let axis = pose.rotation * site.axis;
+        if site.slide {
+            return [axis.x, axis.y, axis.z];
+        }
+        let anchor = *pose * site.anchor;
         let j = axis.cross(Vector::new(p[0], p[1], p[2]) - anchor);
         [j.x, j.y, j.z]
     }
@@ -458,13 +393,4 @@ impl Sim {
     pub fn num_links(&self) -> usize {
         self.link_bodies.len()
     }
-}
-
-/// MuJoCo's contact filter: two geoms touch if either's contype meets the other's conaffinity.
-fn groups(contype: u32, conaffinity: u32) -> InteractionGroups {
-    InteractionGroups::new(
-        Group::from_bits_truncate(contype),
-        Group::from_bits_truncate(conaffinity),
-        InteractionTestMode::Or,
-    )
 }
