@@ -17,6 +17,10 @@ pub struct RunSection {
     /// existed, which used the task's default (pr2: `jacobian`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub obs: Option<String>,
+    /// The robot file of the generic tasks (`--robot`), absolute; absent for the built-in
+    /// tasks and for a generic task on its default robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<String>,
     pub policy: String,
     pub feature_dim: usize,
     pub head: String,
@@ -93,6 +97,9 @@ impl RunSection {
         if let Some(obs) = &self.obs {
             name("obs", obs, self.env_spec().map(|_| ()))?;
         }
+        if let Some(robot) = &self.robot {
+            name("robot", robot, self.env_spec().map(|_| ()))?;
+        }
         name(
             "policy",
             &self.policy,
@@ -123,10 +130,15 @@ impl RunSection {
         self.env.parse()
     }
 
-    /// The task and its observation set.
+    /// The task, its observation set and its robot file (loaded once per process).
     pub fn env_spec(&self) -> Result<EnvSpec, String> {
         let obs = self.obs.as_deref().map(str::parse).transpose()?;
-        EnvSpec::new(self.env_kind()?, obs)
+        let robot = self
+            .robot
+            .as_deref()
+            .map(|p| crate::env::robot_file::load(Path::new(p)).map_err(|e| e.to_string()))
+            .transpose()?;
+        EnvSpec::with_robot(self.env_kind()?, obs, robot)
     }
 
     pub fn spec(&self) -> Result<PolicySpec, String> {

@@ -1,9 +1,22 @@
 //! `describe`: the graph, observation layout and action bounds of a task.
 
-use ganglion_common::env::{Env, EnvSpec};
+use anyhow::Context;
+use ganglion_common::env::{Env, EnvKind, EnvSpec, ObsSet, robot_file};
 use ganglion_common::policy::{Policy, PolicySpec};
 use ganglion_common::robot::NodeType;
 use serde_json::json;
+
+/// The task of `--env`/`--task` and `--robot`: a robot file runs a generic task, locomotion
+/// unless another is named.
+pub fn env_spec(
+    env: Option<EnvKind>,
+    obs: Option<ObsSet>,
+    robot: Option<&std::path::Path>,
+) -> anyhow::Result<EnvSpec> {
+    let file = robot.map(robot_file::load).transpose().context("--robot")?;
+    let kind = env.unwrap_or(EnvKind::Locomotion);
+    EnvSpec::with_robot(kind, obs, file).map_err(anyhow::Error::msg)
+}
 
 pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
     let kind = env_spec.kind;
@@ -13,7 +26,7 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
         .transpose()
         .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
     if as_json {
-        let mut j = to_json(env.as_ref());
+        let mut j = to_json(env.as_ref(), env_spec);
         if let Some(p) = &policy {
             j["policy"] = json!({"kind": p.spec.kind.name(), "feature_dim": p.spec.k, "head": p.spec.head.name()});
             j["params"] = serde_json::to_value(p.counts())?;
@@ -24,15 +37,20 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     let g = env.graph();
     let layout = env.layout();
     println!(
-        "{kind}: {} nodes, {} edges, {} actuators, obs_dim {}, dt {} s ({} × 0.01 s), {} steps per episode",
+        "{kind}: {} nodes, {} edges, {} actuators, obs_dim {}, dt {} s ({} × {} s), {} steps per episode, {:.4} kg",
         g.num_nodes(),
         g.edges().len(),
         env.action_dim(),
         layout.dim,
         env.dt(),
         env.frame_skip(),
-        env.max_steps()
+        env.sim_settings().dt,
+        env.max_steps(),
+        env.robot().model.total_mass()
     );
+    if let Some(f) = env_spec.robot_file() {
+        println!("robot {} (defaults: {})", f.path, f.preset.name());
+    }
     println!(
         "observation set {}: {}",
         env_spec.obs,
@@ -94,7 +112,11 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     Ok(())
 }
 
-fn to_json(env: &dyn Env) -> serde_json::Value {
+fn to_json(env: &dyn Env, env_spec: EnvSpec) -> serde_json::Value {
+    let model = &env.robot().model;
+    let bodies: Vec<_> = (1..model.bodies.len())
+        .map(|b| json!({"name": model.bodies[b].name, "mass": model.body_mass(b)}))
+        .collect();
     let g = env.graph();
     let layout = env.layout();
     let nodes: Vec<_> = g
@@ -130,5 +152,10 @@ fn to_json(env: &dyn Env) -> serde_json::Value {
         "dt": env.dt(),
         "frame_skip": env.frame_skip(),
         "max_steps": env.max_steps(),
+        "timestep": model.timestep,
+        "robot": env_spec.robot_file().map(|f| f.path.clone()),
+        "preset": env_spec.robot_file().map(|f| f.preset.name()),
+        "total_mass": model.total_mass(),
+        "bodies": bodies,
     })
 }

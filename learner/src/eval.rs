@@ -141,8 +141,8 @@ fn run_batch(
                 let len = envs[i].t();
                 let m = envs[i].task_metric() as f64;
                 let metric = match kind {
-                    EnvKind::Pr2 => m,
-                    EnvKind::Centipede => {
+                    EnvKind::Pr2 | EnvKind::Reach => m,
+                    EnvKind::Centipede | EnvKind::Locomotion => {
                         (m - start_metric[i]) / (len as f64 * envs[i].dt() as f64)
                     }
                 };
@@ -172,7 +172,7 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
     let (ml, _) = mean_std(eps.iter().map(|e| e.len as f64));
     let (mm, _) = mean_std(eps.iter().map(|e| e.metric));
     let success = eps.iter().filter(|e| e.metric < SUCCESS_M).count() as f64 / eps.len() as f64;
-    let pr2 = kind == EnvKind::Pr2;
+    let pr2 = matches!(kind, EnvKind::Pr2 | EnvKind::Reach);
     let j = EvalSummary {
         checkpoint: path.to_path_buf(),
         episodes: eps.len(),
@@ -195,9 +195,11 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
         eps.len()
     );
     match kind {
-        EnvKind::Pr2 => {
+        EnvKind::Pr2 | EnvKind::Reach => {
             println!("mean final distance {mm:.4} m, success rate (< {SUCCESS_M} m) {success:.2}")
         }
-        EnvKind::Centipede => println!("mean forward speed {mm:.3} m/s"),
+        EnvKind::Centipede | EnvKind::Locomotion => {
+            println!("mean forward speed {mm:.3} m/s")
+        }
     }
 }

@@ -21,7 +21,7 @@ mod train_args;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
+use ganglion_common::env::{EnvKind, ObsSet};
 use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -59,9 +59,13 @@ enum Command {
     /// k = 4) on the PR2 reach task for 1M steps, with 2 actor processes of 4 envs each.
     /// Ctrl-C checkpoints, stops the actors and exits 0; `--resume` continues from there.
     Train {
-        /// The task: pr2 or centipede.
-        #[arg(long, default_value = "pr2", value_parser = parse_env)]
+        /// The task: pr2, centipede, or on a robot file locomotion or reach (`--task` is the
+        /// same flag).
+        #[arg(long, alias = "task", default_value = "pr2", value_parser = parse_env)]
         env: EnvKind,
+        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
+        #[arg(long)]
+        robot: Option<PathBuf>,
         /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
         /// nervenet. `describe --env E --obs O` shows each set's fields.
         #[arg(long, value_parser = parse_obs)]
@@ -132,9 +136,12 @@ enum Command {
     /// Print a robot's joint graph, observation layout and action bounds, and with --policy
     /// the policy's exact parameter counts.
     Describe {
-        /// The task: pr2 or centipede.
-        #[arg(long, value_parser = parse_env)]
-        env: EnvKind,
+        /// The task: pr2, centipede, locomotion or reach (`--task` is the same flag).
+        #[arg(long, alias = "task", value_parser = parse_env, required_unless_present = "robot")]
+        env: Option<EnvKind>,
+        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
+        #[arg(long)]
+        robot: Option<PathBuf>,
         /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
         /// nervenet. `describe --env E --obs O` shows each set's fields.
         #[arg(long, value_parser = parse_obs)]
@@ -173,9 +180,12 @@ enum Command {
     /// The hash covers every observation and link pose of the episode, bit for bit, so two runs
     /// with the same seed print the same hash in any process.
     Rollout {
-        /// The task: pr2 or centipede.
-        #[arg(long, value_parser = parse_env)]
-        env: EnvKind,
+        /// The task: pr2, centipede, locomotion or reach (`--task` is the same flag).
+        #[arg(long, alias = "task", value_parser = parse_env, required_unless_present = "robot")]
+        env: Option<EnvKind>,
+        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
+        #[arg(long)]
+        robot: Option<PathBuf>,
         /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
         /// nervenet. `describe --env E --obs O` shows each set's fields.
         #[arg(long, value_parser = parse_obs)]
@@ -283,6 +293,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         .ok_or_else(|| anyhow::anyhow!("train: no parsed arguments"))?;
     let Command::Train {
         env,
+        robot,
         obs,
         policy,
         steps,
@@ -303,6 +314,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
     };
     Ok(TrainArgs {
         env: flag(m, "env", env),
+        robot,
         obs,
         policy: flag(m, "policy", policy.policy),
         feature_dim: flag(m, "feature_dim", policy.feature_dim),
@@ -343,13 +355,14 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
         Command::Describe {
             env,
+            robot,
             obs,
             policy,
             feature_dim,
             head,
             json,
         } => describe::run(
-            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
+            describe::env_spec(env, obs, robot.as_deref())?,
             policy.map(|kind| PolicySpec {
                 kind,
                 k: feature_dim,
@@ -391,12 +404,13 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         } => bench::ipc(floats, repeats, json),
         Command::Rollout {
             env,
+            robot,
             obs,
             seed,
             actions,
             json,
         } => rollout::run(
-            EnvSpec::new(env, obs).map_err(|e| anyhow::anyhow!("--obs: {e}"))?,
+            describe::env_spec(env, obs, robot.as_deref())?,
             seed,
             actions,
             json,

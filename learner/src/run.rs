@@ -199,6 +199,7 @@ mod tests {
         RunSection {
             env: "pr2".into(),
             obs: None,
+            robot: None,
             policy: "individual".into(),
             feature_dim: 4,
             head: "linear".into(),

@@ -4,7 +4,7 @@
 
 use crate::config::PpoConfig;
 use crate::run::{ConfigFile, RunFile, RunSection};
-use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
+use ganglion_common::env::{EnvKind, EnvSpec, ObsSet, robot_file};
 use ganglion_common::knob::run as ranges;
 use ganglion_common::policy::{HeadKind, PolicyKind};
 use std::path::PathBuf;
@@ -33,6 +33,8 @@ impl<T> Flag<T> {
 /// that only what the user typed overrides the file.
 pub struct TrainArgs {
     pub env: Flag<EnvKind>,
+    /// `--robot`, when given: the generic tasks' robot file.
+    pub robot: Option<PathBuf>,
     /// `--obs`, when given.
     pub obs: Option<ObsSet>,
     pub policy: Flag<PolicyKind>,
@@ -94,19 +96,37 @@ impl TrainArgs {
         );
         let actors = self.actors.clone().over(b.map(|r| r.actors));
         let envs = self.envs(actors, b.map(|r| r.envs))?;
-        let kind = self.env.clone().over(env);
-        // The file's observation set carries over only to the file's own task.
-        let file_obs = b
-            .filter(|_| env == Some(kind))
+        let mut kind = self.env.clone().over(env);
+        if self.robot.is_some() && !self.env.given && !kind.is_generic() {
+            kind = EnvKind::Locomotion;
+        }
+        // The file's observation set and robot carry over only to the file's own task.
+        let same_task = b.filter(|_| env == Some(kind));
+        let file_obs = same_task
             .map(RunSection::env_spec)
             .transpose()
             .map_err(anyhow::Error::msg)?
             .map(|s| s.obs);
-        let env_spec =
-            EnvSpec::new(kind, self.obs.or(file_obs)).map_err(|e| anyhow::anyhow!("--obs: {e}"))?;
+        let robot = match &self.robot {
+            Some(p) => Some(
+                std::fs::canonicalize(p)
+                    .map_err(|e| anyhow::anyhow!("--robot {}: {e}", p.display()))?
+                    .display()
+                    .to_string(),
+            ),
+            None => same_task.and_then(|r| r.robot.clone()),
+        };
+        let file = robot
+            .as_deref()
+            .map(|p| robot_file::load(std::path::Path::new(p)))
+            .transpose()
+            .map_err(|e| anyhow::anyhow!("--robot: {e}"))?;
+        let env_spec = EnvSpec::with_robot(kind, self.obs.or(file_obs), file)
+            .map_err(|e| anyhow::anyhow!("--obs/--robot: {e}"))?;
         let run = RunSection {
             env: kind.name().into(),
             obs: Some(env_spec.obs.name().into()),
+            robot,
             policy: self.policy.clone().over(spec.map(|s| s.kind)).name().into(),
             feature_dim: self.feature_dim.clone().over(spec.map(|s| s.k)),
             head: self.head.clone().over(spec.map(|s| s.head)).name().into(),
@@ -166,6 +186,7 @@ mod tests {
     fn defaults() -> TrainArgs {
         TrainArgs {
             env: flag(EnvKind::Pr2, false),
+            robot: None,
             obs: None,
             policy: flag(PolicyKind::Individual, false),
             feature_dim: flag(4, false),

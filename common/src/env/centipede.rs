@@ -183,7 +183,7 @@ impl Centipede {
 }
 
 /// Rotates `v` by the inverse of unit quaternion `q` = (x, y, z, w).
-fn rotate_inv(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
+pub(crate) fn rotate_inv(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
     let [x, y, z, w] = q;
     let (qx, qy, qz) = (-x, -y, -z);
     // v' = v + 2w(u × v) + 2u × (u × v), u = (qx, qy, qz)

@@ -117,8 +117,7 @@ pub(crate) fn put(out: &mut [f32], at: &mut usize, vals: &[f32]) {
     *at += vals.len();
 }
 
-/// The `Env` methods both tasks answer from their `core`, `cfg`, `layout` and `obs` fields and
-/// their `FRAME_SKIP`.
+/// The `Env` methods both tasks answer from their `core`, `cfg`, `layout` and `obs` fields.
 macro_rules! env_common {
     () => {
         fn graph(&self) -> &JointGraph {
@@ -137,10 +136,10 @@ macro_rules! env_common {
             self.cfg.max_steps
         }
         fn dt(&self) -> f32 {
-            self.core.settings.dt * FRAME_SKIP as f32
+            self.core.settings.dt * self.core.frame_skip as f32
         }
         fn frame_skip(&self) -> usize {
-            FRAME_SKIP
+            self.core.frame_skip
         }
         fn obs(&self) -> &[f32] {
             &self.obs

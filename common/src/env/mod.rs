@@ -1,4 +1,6 @@
-//! Environments: the [`Env`] trait, the per-node observation layout, and the two tasks.
+//! Environments: the [`Env`] trait, the per-node observation layout, and the tasks: `pr2` and
+//! `centipede` (the built-in robots), and the generic `locomotion` and `reach` over any robot
+//! file ([`robot_file`]).
 //!
 //! An episode depends only on its seed and its actions: [`Env::reset`] rebuilds the rapier world
 //! from scratch, so nothing of an earlier episode survives into the next.
@@ -6,11 +8,17 @@
 mod centipede;
 mod core;
 mod layout;
+mod locomotion;
+mod locomotion_config;
 mod pr2;
+pub mod robot_file;
 
 pub use centipede::{Centipede, CentipedeConfig};
 pub use layout::{NodeSlice, ObsLayout};
+pub use locomotion::Locomotion;
+pub use locomotion_config::{LocomotionConfig, VelNoise};
 pub use pr2::{Pr2Config, Pr2Reach};
+pub use robot_file::{Preset, RobotFile};
 
 use crate::robot::{JointGraph, NodeId, Pose3};
 use std::fmt;
@@ -51,16 +59,28 @@ pub enum EnvError {
 pub enum EnvKind {
     Pr2,
     Centipede,
+    /// Forward locomotion on any robot file (default: the shipped ant).
+    Locomotion,
+    /// Reaching with a site named `end` on any fixed-base robot file (default: the PR2 arm).
+    Reach,
 }
 
 impl EnvKind {
+    /// The built-in tasks, each on its own robot.
     pub const ALL: [EnvKind; 2] = [EnvKind::Pr2, EnvKind::Centipede];
 
     pub fn name(self) -> &'static str {
         match self {
             EnvKind::Pr2 => "pr2",
             EnvKind::Centipede => "centipede",
+            EnvKind::Locomotion => "locomotion",
+            EnvKind::Reach => "reach",
         }
+    }
+
+    /// Whether the task runs on a robot file (`--robot`).
+    pub fn is_generic(self) -> bool {
+        matches!(self, EnvKind::Locomotion | EnvKind::Reach)
     }
 
     /// A new env of this kind with its default observation set and settings (call
@@ -72,8 +92,10 @@ impl EnvKind {
     /// The observation sets this task offers, its default first.
     pub fn obs_sets(self) -> &'static [ObsSet] {
         match self {
-            EnvKind::Pr2 => &[ObsSet::Jacobian, ObsSet::Broadcast, ObsSet::NerveNet],
-            EnvKind::Centipede => &[ObsSet::NerveNet],
+            EnvKind::Pr2 | EnvKind::Reach => {
+                &[ObsSet::Jacobian, ObsSet::Broadcast, ObsSet::NerveNet]
+            }
+            EnvKind::Centipede | EnvKind::Locomotion => &[ObsSet::NerveNet],
         }
     }
 
@@ -117,6 +139,12 @@ impl ObsSet {
             (EnvKind::Pr2, ObsSet::Jacobian) => {
                 "joints: angle, velocity, target − end, J_u = axis × (end − anchor) and J_u · (target − end); root: end point, target. The Jacobian-transpose direction handed to each joint; learns best, the default of train."
             }
+            (EnvKind::Reach, _) => {
+                "as pr2's set of the same name, with the robot's 'end' site as the end point."
+            }
+            (EnvKind::Locomotion, _) => {
+                "NerveNet's OB_MAP rule: joints: qpos, qvel (and the clipped contact wrench of their link if the task has a contact cost); root: the free root's height, orientation, linear and angular velocity, or the planar root's joint positions except the forward slide and its velocities (and the root link's contact wrench likewise)."
+            }
             (EnvKind::Centipede, _) => {
                 "root: torso height, orientation, linear and angular velocity, clipped contact wrench; joints: angle, velocity, clipped contact wrench of the link holding the hinge (NerveNet's OB_MAP for CentipedeSix, node by node)."
             }
@@ -144,12 +172,24 @@ impl FromStr for ObsSet {
     }
 }
 
-/// A task and the observation set its nodes get: everything needed to build its envs.
+/// A task and the observation set its nodes get, and for the generic tasks the robot file:
+/// everything needed to build its envs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct EnvSpec {
     pub kind: EnvKind,
     pub obs: ObsSet,
+    /// The robot of `locomotion` and `reach` (`None`: their default robot; unused by the
+    /// built-in tasks).
+    pub robot: Option<&'static RobotFile>,
 }
+
+impl PartialEq for RobotFile {
+    fn eq(&self, other: &Self) -> bool {
+        self.path == other.path
+    }
+}
+
+impl Eq for RobotFile {}
 
 impl EnvSpec {
     /// `kind` with `obs` (its default when `None`); an error names the sets it offers.
@@ -162,18 +202,72 @@ impl EnvSpec {
                 offered.join(", ")
             ));
         }
-        Ok(EnvSpec { kind, obs })
+        Ok(EnvSpec {
+            kind,
+            obs,
+            robot: None,
+        })
+    }
+
+    /// A generic task on `robot` (checked: the task can run on it), or a built-in one
+    /// (`robot` must be `None`).
+    pub fn with_robot(
+        kind: EnvKind,
+        obs: Option<ObsSet>,
+        robot: Option<&'static RobotFile>,
+    ) -> Result<Self, String> {
+        let mut spec = Self::new(kind, obs)?;
+        if robot.is_some() && !kind.is_generic() {
+            return Err(format!(
+                "--robot runs the generic tasks (locomotion, reach), not {kind}"
+            ));
+        }
+        spec.robot = robot;
+        if kind.is_generic() {
+            spec.try_make()?;
+        }
+        Ok(spec)
+    }
+
+    /// The robot file a generic task runs on.
+    pub fn robot_file(self) -> Option<&'static RobotFile> {
+        match self.kind {
+            EnvKind::Locomotion => Some(self.robot.unwrap_or_else(robot_file::default_locomotion)),
+            EnvKind::Reach => Some(self.robot.unwrap_or_else(robot_file::default_reach)),
+            _ => None,
+        }
+    }
+
+    fn try_make(self) -> Result<Box<dyn Env>, String> {
+        let file = self.robot_file();
+        let err = |e: String| match file {
+            Some(f) => format!("{}: {e}", f.path),
+            None => e,
+        };
+        Ok(match (self.kind, file) {
+            (EnvKind::Locomotion, Some(f)) => {
+                let cfg = LocomotionConfig::for_robot(&f.robot, f.preset);
+                Box::new(Locomotion::new(f.robot.clone(), cfg).map_err(err)?)
+            }
+            (EnvKind::Reach, Some(f)) => {
+                let cfg = Pr2Config {
+                    obs: self.obs,
+                    ..Pr2Config::default()
+                };
+                Box::new(Pr2Reach::with_robot(f.robot.clone(), EnvKind::Reach, cfg).map_err(err)?)
+            }
+            (EnvKind::Pr2, _) => Box::new(Pr2Reach::new(Pr2Config {
+                obs: self.obs,
+                ..Pr2Config::default()
+            })),
+            _ => Box::new(Centipede::new(CentipedeConfig::default())),
+        })
     }
 
     /// A new env (call [`Env::reset`] before stepping).
     pub fn make(self) -> Box<dyn Env> {
-        match self.kind {
-            EnvKind::Pr2 => Box::new(Pr2Reach::new(Pr2Config {
-                obs: self.obs,
-                ..Pr2Config::default()
-            })),
-            EnvKind::Centipede => Box::new(Centipede::new(CentipedeConfig::default())),
-        }
+        self.try_make()
+            .expect("the task was checked on its robot by EnvSpec::with_robot")
     }
 }
 
@@ -182,6 +276,7 @@ impl From<EnvKind> for EnvSpec {
         EnvSpec {
             kind,
             obs: kind.default_obs(),
+            robot: None,
         }
     }
 }
@@ -198,7 +293,11 @@ impl FromStr for EnvKind {
         match s {
             "pr2" => Ok(EnvKind::Pr2),
             "centipede" => Ok(EnvKind::Centipede),
-            other => Err(format!("unknown env '{other}' (pr2 or centipede)")),
+            "locomotion" => Ok(EnvKind::Locomotion),
+            "reach" => Ok(EnvKind::Reach),
+            other => Err(format!(
+                "unknown env '{other}' (pr2, centipede, locomotion or reach)"
+            )),
         }
     }
 }
@@ -208,12 +307,6 @@ pub trait Env: Send {
     fn kind(&self) -> EnvKind;
     /// What the nodes observe.
     fn obs_set(&self) -> ObsSet;
-    fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            kind: self.kind(),
-            obs: self.obs_set(),
-        }
-    }
     fn graph(&self) -> &JointGraph;
     fn layout(&self) -> &ObsLayout;
     /// Lower and upper control bounds, in action order (the MJCF actuator order).

@@ -42,6 +42,8 @@ impl Default for Pr2Config {
 /// encoder over all joints, so without them a joint node cannot tell which way it moves the end
 /// point, and `individual` at small k did not learn (0.59 m final distance after 300k steps).
 pub struct Pr2Reach {
+    /// `pr2`, or `reach` on another robot.
+    kind: EnvKind,
     cfg: Pr2Config,
     core: Core,
     layout: ObsLayout,
@@ -57,14 +59,23 @@ const FRAME_SKIP: usize = 5;
 
 impl Pr2Reach {
     pub fn new(cfg: Pr2Config) -> Self {
-        let robot = Arc::new(Robot::pr2());
+        Self::with_robot(Arc::new(Robot::pr2()), EnvKind::Pr2, cfg)
+            .expect("pr2.xml has an 'end' site on a fixed base")
+    }
+
+    /// The reach task on any fixed-base robot with a site named `end`, the end point (the
+    /// generic `reach`; `pr2` is this on `pr2.xml`). One env step is about 0.05 s.
+    pub fn with_robot(robot: Arc<Robot>, kind: EnvKind, cfg: Pr2Config) -> Result<Self, String> {
         let model = &robot.model;
+        if robot.articulation.free_base {
+            return Err("reach needs a fixed-base robot (this one has a free joint)".into());
+        }
         let site = model
             .site_by_name("end")
-            .expect("pr2.xml has an 'end' site");
+            .ok_or("reach needs a site named 'end' (the end point)")?;
         let (link, off) = robot
             .link_of_body(model.sites[site].body)
-            .expect("end site body is on a link");
+            .ok_or("the 'end' site's body is on no link")?;
         let p = model.sites[site].pos;
         let end_site = (link, off.point(p));
         let layout = ObsLayout::new(&robot.graph, |id| {
@@ -76,8 +87,14 @@ impl Pr2Reach {
             friction: FrictionRule::Average,
         };
         let obs = vec![0.0; layout.dim];
-        let core = Core::new(robot, settings, FRAME_SKIP);
+        let frame_skip = if kind == EnvKind::Pr2 {
+            FRAME_SKIP
+        } else {
+            ((0.05 / model.timestep).round() as usize).max(1)
+        };
+        let core = Core::new(robot, settings, frame_skip);
         let mut env = Pr2Reach {
+            kind,
             cfg,
             core,
             layout,
@@ -86,7 +103,18 @@ impl Pr2Reach {
             obs,
         };
         env.write_obs();
-        env
+        Ok(env)
+    }
+
+    /// Where a target joint position is drawn from: the joint's range, or ±π for an
+    /// unlimited hinge and its `ref` for an unlimited slide.
+    fn sample_range(&self, h: usize) -> [f64; 2] {
+        let j = &self.core.robot.model.joints[self.core.robot.hinges[h]];
+        match j.range {
+            Some(r) => r,
+            None if j.kind == crate::robot::JointKind::Slide => [j.reference, j.reference],
+            None => [-std::f64::consts::PI, std::f64::consts::PI],
+        }
     }
 
     /// The fingertip centre in the world.
@@ -202,7 +230,7 @@ impl Env for Pr2Reach {
     }
 
     fn kind(&self) -> EnvKind {
-        EnvKind::Pr2
+        self.kind
     }
 
     fn obs_set(&self) -> ObsSet {
@@ -212,7 +240,7 @@ impl Env for Pr2Reach {
     fn reset(&mut self, seed: u64) {
         let mut rng = Rng::new(derive_seed(seed, &[0x5052_3252]));
         let n = self.core.robot.hinges.len();
-        let ranges: Vec<[f64; 2]> = (0..n).map(|h| self.core.hinge_range(h)).collect();
+        let ranges: Vec<[f64; 2]> = (0..n).map(|h| self.sample_range(h)).collect();
         let q_target: Vec<f64> = ranges.iter().map(|r| rng.uniform(r[0], r[1])).collect();
         let q0: Vec<f64> = ranges
             .iter()

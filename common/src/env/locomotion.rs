@@ -1,0 +1,339 @@
+//! Locomotion over any robot: NerveNet's and Gymnasium's forward reward on a named body.
+//!
+//! Observations follow NerveNet's `OB_MAP` rule, node by node: each joint node gets its joint's
+//! qpos and qvel (and the clipped contact wrench of its link when the task has a contact
+//! cost); the root gets the free root's height, orientation (w, x, y, z) and velocity (linear
+//! in the world, angular in the root frame), or the planar root's joint positions except the
+//! forward slide and its velocities, plus the root link's contact wrench likewise.
+
+use super::core::{Core, put};
+use super::locomotion_config::{LocomotionConfig, VelNoise, root_body_name};
+use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
+use crate::rng::{Rng, derive_seed};
+use crate::robot::{
+    Frame, FrictionRule, JointGraph, JointKind, NodeType, Pose3, Robot, SimInit, SimSettings,
+};
+use std::sync::Arc;
+
+pub struct Locomotion {
+    cfg: LocomotionConfig,
+    core: Core,
+    layout: ObsLayout,
+    /// Link and body frame of the main body and of each health body.
+    main: (usize, Frame),
+    health: Vec<(usize, Frame)>,
+    /// The root's own joints (`Robot::hinges` indices) that the root observes, and all of them.
+    root_obs_q: Vec<usize>,
+    root_dofs: Vec<usize>,
+    /// The planar root's hinge, for the angle bound.
+    root_hinge: Option<usize>,
+    /// For each joint node, the link holding its joint's body.
+    node_link: Vec<usize>,
+    cfrc: Vec<[f32; 6]>,
+    obs: Vec<f32>,
+}
+
+/// A body by name, as (link, frame in link); `what` names it in the error.
+fn body_frame(robot: &Robot, name: &str, what: &str) -> Result<(usize, Frame), String> {
+    robot
+        .model
+        .body_by_name(name)
+        .and_then(|b| robot.link_of_body(b))
+        .ok_or_else(|| format!("{what}: no body named '{name}'"))
+}
+
+impl Locomotion {
+    pub fn new(robot: Arc<Robot>, cfg: LocomotionConfig) -> Result<Self, String> {
+        let main = body_frame(&robot, &cfg.main_body, "locomotion main body")?;
+        let health = cfg
+            .health_bodies
+            .iter()
+            .map(|b| body_frame(&robot, b, "locomotion health body"))
+            .collect::<Result<_, _>>()?;
+        let model = &robot.model;
+        let root_body = model.body_by_name(&root_body_name(&robot));
+        let root_dofs: Vec<usize> = (0..robot.hinges.len())
+            .filter(|&h| {
+                let j = &model.joints[robot.hinges[h]];
+                Some(j.body) == root_body && model.actuator_of(robot.hinges[h]).is_none()
+            })
+            .collect();
+        let is_forward = |h: &usize| {
+            let j = &model.joints[robot.hinges[*h]];
+            j.kind == JointKind::Slide && j.axis == [1.0, 0.0, 0.0]
+        };
+        let root_obs_q: Vec<usize> = root_dofs
+            .iter()
+            .copied()
+            .filter(|h| !is_forward(h))
+            .collect();
+        let root_hinge = root_dofs
+            .iter()
+            .copied()
+            .find(|&h| model.joints[robot.hinges[h]].kind == JointKind::Hinge);
+        let node_link = robot.graph.nodes()[1..]
+            .iter()
+            .map(|n| {
+                let j = n.joint.expect("joint node");
+                robot.link_of_body(model.joints[j].body).map_or(0, |l| l.0)
+            })
+            .collect();
+        let free = robot.articulation.free_base;
+        let contact = cfg.contact_cost > 0.0;
+        let (nq, nv) = (root_obs_q.len(), root_dofs.len());
+        let layout = ObsLayout::new(&robot.graph, |id| {
+            let mut f = match robot.graph.nodes()[id.index()].ty {
+                NodeType::Root if free => vec![
+                    ("z", 1),
+                    ("quat_wxyz", 4),
+                    ("linvel", 3),
+                    ("angvel_local", 3),
+                ],
+                NodeType::Root => vec![("root_qpos", nq), ("root_qvel", nv)],
+                NodeType::Joint => vec![("qpos", 1), ("qvel", 1)],
+            };
+            f.retain(|x| x.1 > 0);
+            if contact {
+                f.push(("cfrc", 6));
+            }
+            f
+        });
+        let settings = SimSettings {
+            dt: model.timestep as f32,
+            solver_iterations: cfg.solver_iterations,
+            friction: FrictionRule::MuJoCo,
+        };
+        let n_links = robot.articulation.links.len();
+        let obs = vec![0.0; layout.dim];
+        let core = Core::new(robot, settings, cfg.frame_skip);
+        let mut env = Locomotion {
+            cfg,
+            core,
+            layout,
+            main,
+            health,
+            root_obs_q,
+            root_dofs,
+            root_hinge,
+            node_link,
+            cfrc: vec![[0.0; 6]; n_links],
+            obs,
+        };
+        env.write_obs();
+        Ok(env)
+    }
+
+    fn body_pos(&self, (link, f): (usize, Frame)) -> [f32; 3] {
+        self.core.sim.point_world(link, f.pos)
+    }
+
+    /// x of the main body's frame origin, metres.
+    pub fn main_x(&self) -> f32 {
+        self.body_pos(self.main)[0]
+    }
+
+    /// The health rule: heights in band, planar angle in bounds, state bounded, in line.
+    pub fn healthy(&self) -> bool {
+        let c = &self.cfg;
+        let p: Vec<[f32; 3]> = self.health.iter().map(|&b| self.body_pos(b)).collect();
+        let z_ok = p
+            .iter()
+            .all(|t| t[2] > c.healthy_z.0 && t[2] < c.healthy_z.1);
+        let side_ok = c
+            .max_side_step
+            .is_none_or(|d| p.windows(2).all(|w| (w[1][1] - w[0][1]).abs() < d));
+        let angle_ok = match (c.healthy_angle, self.root_hinge) {
+            (Some((lo, hi)), Some(h)) => {
+                let a = self.core.sim.q(h);
+                a > lo && a < hi
+            }
+            _ => true,
+        };
+        let state_ok = c.healthy_state_max.is_none_or(|m| {
+            let sim = &self.core.sim;
+            (0..self.core.robot.hinges.len()).all(|h| {
+                let pos_ok =
+                    self.root_dofs.contains(&h) && self.root_hinge != Some(h) || sim.q(h).abs() < m;
+                pos_ok && sim.qdot(h).abs() < m
+            })
+        });
+        z_ok && side_ok && angle_ok && state_ok
+    }
+
+    fn sample_init(&self, rng: &mut Rng) -> SimInit {
+        let robot = &self.core.robot;
+        let noise = self.cfg.reset_noise;
+        let rest = robot.rest_q();
+        let vel = |rng: &mut Rng| match self.cfg.vel_noise {
+            VelNoise::Normal => noise * rng.normal(),
+            VelNoise::Uniform => rng.uniform(-noise, noise),
+        };
+        let q = (0..robot.hinges.len())
+            .map(|h| {
+                let r = self.core.hinge_range(h);
+                (rest[h] + rng.uniform(-noise, noise)).clamp(r[0], r[1])
+            })
+            .collect();
+        let qdot = (0..robot.hinges.len()).map(|_| vel(rng)).collect();
+        let free = robot.articulation.free_base;
+        let root_pos_offset = std::array::from_fn(|_| {
+            if free {
+                rng.uniform(-noise, noise)
+            } else {
+                0.0
+            }
+        });
+        let root_rot = free.then(|| {
+            let l = &robot.articulation.links[0];
+            let q0 = l.world_rot0;
+            std::array::from_fn(|i| q0[i] + rng.uniform(-noise, noise))
+        });
+        let root_vel = std::array::from_fn(|_| if free { vel(rng) } else { 0.0 });
+        SimInit {
+            q,
+            qdot,
+            root_pos_offset,
+            root_rot,
+            root_vel,
+        }
+    }
+
+    fn write_obs(&mut self) {
+        let robot = self.core.robot.clone();
+        let sim = &self.core.sim;
+        let mut at = 0;
+        if robot.articulation.free_base {
+            let root = sim.link_pose(0);
+            let (lin, ang) = sim.root_velocity();
+            let [x, y, z, w] = root.rot;
+            let ang_local = super::centipede::rotate_inv([x, y, z, w], ang);
+            put(&mut self.obs, &mut at, &[root.pos[2], w, x, y, z]);
+            put(&mut self.obs, &mut at, &lin);
+            put(&mut self.obs, &mut at, &ang_local);
+        } else {
+            for &h in &self.root_obs_q {
+                put(&mut self.obs, &mut at, &[sim.q(h)]);
+            }
+            for &h in &self.root_dofs {
+                put(&mut self.obs, &mut at, &[sim.qdot(h)]);
+            }
+        }
+        let contact = self.cfg.contact_cost > 0.0;
+        if contact {
+            put(&mut self.obs, &mut at, &self.cfrc[0]);
+        }
+        for (i, node) in robot.graph.nodes()[1..].iter().enumerate() {
+            let h = robot.actuator_hinge[node.actuator.expect("joint nodes are actuated")];
+            put(&mut self.obs, &mut at, &[sim.q(h), sim.qdot(h)]);
+            if contact {
+                put(&mut self.obs, &mut at, &self.cfrc[self.node_link[i]]);
+            }
+        }
+        debug_assert_eq!(at, self.obs.len(), "locomotion observation layout");
+    }
+}
+
+impl Env for Locomotion {
+    fn kind(&self) -> EnvKind {
+        EnvKind::Locomotion
+    }
+    fn obs_set(&self) -> ObsSet {
+        ObsSet::NerveNet
+    }
+    fn graph(&self) -> &JointGraph {
+        &self.core.robot.graph
+    }
+    fn layout(&self) -> &ObsLayout {
+        &self.layout
+    }
+    fn action_low(&self) -> &[f32] {
+        &self.core.low
+    }
+    fn action_high(&self) -> &[f32] {
+        &self.core.high
+    }
+    fn max_steps(&self) -> usize {
+        self.cfg.max_steps
+    }
+    fn dt(&self) -> f32 {
+        self.core.settings.dt * self.cfg.frame_skip as f32
+    }
+    fn frame_skip(&self) -> usize {
+        self.cfg.frame_skip
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    fn t(&self) -> usize {
+        self.core.t
+    }
+    fn link_names(&self) -> Vec<String> {
+        self.core.link_names()
+    }
+    fn link_poses(&self, out: &mut Vec<Pose3>) {
+        self.core.link_poses(out)
+    }
+    fn robot(&self) -> &Robot {
+        &self.core.robot
+    }
+    fn sim_settings(&self) -> SimSettings {
+        self.core.settings
+    }
+
+    fn reset(&mut self, seed: u64) {
+        let mut rng = Rng::new(derive_seed(seed, &[0x4c4f_434f]));
+        // As NerveNet, re-sample until the start is healthy (bounded).
+        for _ in 0..100 {
+            let init = self.sample_init(&mut rng);
+            self.core.rebuild(&init);
+            self.cfrc.iter_mut().for_each(|w| *w = [0.0; 6]);
+            self.write_obs();
+            if self.healthy() {
+                return;
+            }
+        }
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
+        self.core.check(action)?;
+        let x_before = self.main_x();
+        if !self.core.advance(action) {
+            self.core.done = true;
+            return Ok(StepOutcome {
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                diverged: true,
+            });
+        }
+        let c = &self.cfg;
+        let mut contact = 0.0;
+        if c.contact_cost > 0.0 {
+            self.core.sim.contact_wrenches(&mut self.cfrc);
+            for w in self.cfrc.iter_mut() {
+                w.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+            }
+            contact = self.cfrc.iter().flatten().map(|x| x * x).sum::<f32>();
+        }
+        self.write_obs();
+        let forward = (self.main_x() - x_before) / self.dt();
+        let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
+        let healthy = self.healthy();
+        let c = &self.cfg;
+        let reward = c.forward_weight * forward - c.ctrl_cost * ctrl - c.contact_cost * contact
+            + if healthy { c.healthy_reward } else { 0.0 };
+        let terminated = c.terminate_when_unhealthy && !healthy;
+        let truncated = !terminated && self.core.t >= c.max_steps;
+        self.core.done = terminated || truncated;
+        Ok(StepOutcome {
+            reward,
+            terminated,
+            truncated,
+            diverged: false,
+        })
+    }
+
+    fn task_metric(&self) -> f32 {
+        self.main_x()
+    }
+}
