@@ -300,13 +300,22 @@ mod tests {
             Err(": feature_dim = 4096 is out of range [1, 1024]"),
         );
         check(
+            &RUN.replace(
+                "env = \"pr2\"",
+                "env = \"locomotion\"\nrobot = \"/nonexistent/r.xml\"",
+            ),
+            Err(
+                ": robot = \"/nonexistent/r.xml\": /nonexistent/r.xml: cannot read: No such file or directory (os error 2)",
+            ),
+        );
+        check(
             &RUN.replace("seed = 1", "seed = -1"),
             Err(":7: seed: invalid value: integer `-1`, expected u64"),
         );
         check(
             &format!("{RUN}colour = 3\n"),
             Err(
-                ":10: unknown field `colour`, expected one of `env`, `obs`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
+                ":10: unknown field `colour`, expected one of `env`, `obs`, `robot`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
             ),
         );
     }

@@ -17,7 +17,7 @@ pub use frame::Frame;
 pub use graph::{JointGraph, Node, NodeId, NodeType};
 pub use mjcf::{MjcfError, load_file, parse};
 pub use model::{Actuator, Body, Geom, Joint, JointKind, Model, Shape, Site};
-pub use sim::{FrictionRule, Pose3, Sim, SimInit, SimSettings};
+pub use sim::{BodyInertia, FrictionRule, JointSpace, Pose3, Sim, SimInit, SimSettings};
 
 use std::path::Path;
 

@@ -68,7 +68,7 @@ fn needs_pose(geom: &Geom, offset: &Frame) -> bool {
 }
 
 /// The mass properties of a geom in its link frame.
-fn geom_mass(geom: &Geom, offset: &Frame) -> Option<MassProperties> {
+pub(crate) fn geom_mass(geom: &Geom, offset: &Frame) -> Option<MassProperties> {
     let density = geom.density as f32;
     if needs_pose(geom, offset) {
         let (shape, p) = shape_posed(geom, offset)?;

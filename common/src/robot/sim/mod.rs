@@ -10,6 +10,9 @@
 //! Joint positions are MuJoCo's `qpos`: rapier's joint coordinate plus the joint's `ref`.
 
 mod build;
+mod dynamics;
+
+pub use dynamics::{BodyInertia, JointSpace};
 
 use super::Robot;
 use build::v3;
