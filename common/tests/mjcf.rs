@@ -66,9 +66,7 @@ fn dynamics_we_do_not_simulate_are_refused_with_their_line() {
         &["bad.xml:6", "<motor>", "actuated tendons"],
     );
     check(
-        &format!(
-            "<mujoco>\n<worldbody>\n<body name=\"b\"><joint name=\"j\"/><geom type=\"ellipsoid\" size=\"0.1 0.2 0.3\"/></body>\n</worldbody>\n</mujoco>"
-        ),
+        "<mujoco>\n<worldbody>\n<body name=\"b\"><joint name=\"j\"/><geom type=\"ellipsoid\" size=\"0.1 0.2 0.3\"/></body>\n</worldbody>\n</mujoco>",
         &["bad.xml:3", "<geom>", "ellipsoid"],
     );
 }

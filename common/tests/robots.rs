@@ -88,7 +88,16 @@ fn generated_centipede_six_is_centipede_xml() {
 /// robots.md §3.4 states it for CentipedeSix: root–hip of each leg on torso 0 and root–body_1;
 /// hip_i–ankle_i; body_k–bodyupdown_k, body_k–hips of torso k's legs, body_k–body_{k+1}.
 fn nervenet_edges(legs: usize) -> Vec<(String, String)> {
-    let hip = |i: usize| format!("{}_{i}", if i % 2 == 0 { "lefthip" } else { "righthip" });
+    let hip = |i: usize| {
+        format!(
+            "{}_{i}",
+            if i.is_multiple_of(2) {
+                "lefthip"
+            } else {
+                "righthip"
+            }
+        )
+    };
     let torsos = legs / 2;
     let mut e = vec![];
     let head = |k: usize| {

@@ -44,7 +44,7 @@ impl Preset {
             return *p;
         }
         let legs = text.matches("<body name=\"legbody_").count();
-        if legs >= 2 && legs % 2 == 0 && centipede_xml(legs) == text {
+        if legs >= 2 && legs.is_multiple_of(2) && centipede_xml(legs) == text {
             return Preset::Centipede(legs);
         }
         Preset::Generic

@@ -32,7 +32,11 @@ pub fn centipede_xml(legs: usize) -> String {
     }
     let _ = writeln!(x, "  </worldbody>\n\n  <actuator>");
     for i in 0..legs {
-        let hip = if i % 2 == 0 { "lefthip" } else { "righthip" };
+        let hip = if i.is_multiple_of(2) {
+            "lefthip"
+        } else {
+            "righthip"
+        };
         motor(&mut x, &format!("{hip}_{i}"), 150);
         motor(&mut x, &format!("ankle_{i}"), 150);
         if i % 2 == 1 && i > 1 {
@@ -89,7 +93,7 @@ fn torso(x: &mut String, k: usize, legs: usize) {
 }
 
 fn leg(x: &mut String, pad: &str, i: usize) {
-    let left = i % 2 == 0;
+    let left = i.is_multiple_of(2);
     let (y, hip, ankle_axis) = if left {
         ("-", "lefthip", "1 0 0")
     } else {
