@@ -101,6 +101,26 @@ pub fn default_reach() -> &'static RobotFile {
     builtin("common/assets/pr2.xml", crate::robot::PR2_XML)
 }
 
+/// Every robot shipped in `common/assets/` beyond pr2 and centipede (which have their own
+/// tasks): Gymnasium's four and the centipedes with 4, 8 and 12 legs, from their embedded or
+/// generated text (the same bytes as the files).
+pub fn shipped() -> Vec<&'static RobotFile> {
+    let mut out: Vec<&'static RobotFile> = [
+        ("common/assets/ant.xml", ANT_XML),
+        ("common/assets/half_cheetah.xml", HALF_CHEETAH_XML),
+        ("common/assets/hopper.xml", HOPPER_XML),
+        ("common/assets/walker2d.xml", WALKER2D_XML),
+    ]
+    .into_iter()
+    .map(|(label, text)| builtin(label, text))
+    .collect();
+    for legs in [4, 8, 12] {
+        let label = format!("common/assets/centipede{legs}.xml");
+        out.push(builtin(&label, &centipede_xml(legs)));
+    }
+    out
+}
+
 fn builtin(label: &str, text: &str) -> &'static RobotFile {
     let map = LOADED.get_or_init(Default::default);
     if let Some(r) = map.lock().unwrap_or_else(|e| e.into_inner()).get(label) {

@@ -1,4 +1,7 @@
-//! `bench sim`: µs per 0.01 s physics substep, for the whole env step and for the physics alone.
+//! `bench sim`: µs per physics substep (one model timestep: 0.01 s for pr2, centipede, ant and
+//! half_cheetah, 0.002 s for hopper and walker2d) and per 0.01 s of simulated time, for the
+//! whole env step and for the physics alone, on pr2, centipede and locomotion on every other
+//! shipped robot.
 //!
 //! Two figures per robot, each over `repeats` repeats that last at least `seconds` each (one
 //! thread), so a repeat is long enough for the scheduler's noise to average out:
@@ -10,7 +13,7 @@
 //!   (`shared/checks/lib/mujoco_step.py`: the same control schedule, the minimum over repeats).
 
 use super::median;
-use ganglion_common::env::{Env, EnvKind};
+use ganglion_common::env::{Env, EnvKind, EnvSpec, robot_file};
 use ganglion_common::rng::Rng;
 use ganglion_common::robot::{Sim, SimInit};
 use serde_json::json;
@@ -121,13 +124,31 @@ fn min(xs: &[f64]) -> f64 {
     xs.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
+/// What `bench sim` runs: the built-in tasks, then locomotion on every other shipped robot.
+fn benched() -> Vec<(String, EnvSpec)> {
+    let mut out: Vec<(String, EnvSpec)> = EnvKind::ALL
+        .iter()
+        .map(|&k| (k.name().to_string(), EnvSpec::from(k)))
+        .collect();
+    for f in robot_file::shipped() {
+        let spec = EnvSpec::with_robot(EnvKind::Locomotion, None, Some(f));
+        out.push((
+            f.preset.name(),
+            spec.expect("the shipped robots run locomotion"),
+        ));
+    }
+    out
+}
+
 pub fn sim(bench: SimBench, as_json: bool) -> anyhow::Result<()> {
     check(&bench)?;
     let repeats = bench.repeats;
     let mut out = serde_json::Map::new();
-    for kind in EnvKind::ALL {
-        let mut env = kind.make();
+    for (kind, spec) in benched() {
+        let mut env = spec.make();
         let frame_skip = env.frame_skip();
+        // Model steps per 0.01 s of simulated time.
+        let per_10ms = 0.01 / env.sim_settings().dt as f64;
         let env_times: Vec<(f64, usize)> = (0..repeats)
             .map(|r| {
                 eprint!("\rbench sim: {kind} env repeat {}/{repeats}   ", r + 1);
@@ -154,8 +175,12 @@ pub fn sim(bench: SimBench, as_json: bool) -> anyhow::Result<()> {
             .sum::<usize>()
             / repeats;
         out.insert(
-            kind.name().into(),
+            kind.clone(),
             json!({
+                "timestep": env.sim_settings().dt,
+                "us_per_model_step": us_median,
+                "us_per_10ms_simulated": us_median * per_10ms,
+                "physics_us_per_10ms_simulated": physics_min * per_10ms,
                 "us_per_substep": us_median,
                 "us_per_substep_min": us_min,
                 "physics_us_per_substep": physics_min,
@@ -170,9 +195,12 @@ pub fn sim(bench: SimBench, as_json: bool) -> anyhow::Result<()> {
         );
         if !as_json {
             println!(
-                "{kind:<10} env step {us_median:8.2} µs per 0.01 s substep (min {us_min:.2}), \
-                 {steps_per_s:8.0} env steps/s; physics alone {physics_min:8.2} µs (median \
-                 {physics_median:.2})   ({repeats} repeats of ≥ {} s, one thread)",
+                "{kind:<12} env step {us_median:8.2} µs per {} s model step (min {us_min:.2}), \
+                 {:8.2} µs per 0.01 s simulated, {steps_per_s:8.0} env steps/s; physics alone \
+                 {physics_min:8.2} µs (median {physics_median:.2})   ({repeats} repeats of ≥ {} s, \
+                 one thread)",
+                env.sim_settings().dt,
+                us_median * per_10ms,
                 bench.seconds
             );
         }

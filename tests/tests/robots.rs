@@ -1,0 +1,138 @@
+//! Issue 16: robots from MJCF files. Every shipped robot trains through the real binary, a run
+//! on a robot file keeps its robot (eval and actor processes load it from config.toml), and a
+//! file the loader refuses gives one line naming its file and line.
+
+use ganglion_tests::{IoxPrefix, assert_ok, learner, summary, tmp};
+use std::path::PathBuf;
+
+fn asset(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../common/assets")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+const SHIPPED: [&str; 7] = [
+    "ant.xml",
+    "half_cheetah.xml",
+    "hopper.xml",
+    "walker2d.xml",
+    "centipede4.xml",
+    "centipede8.xml",
+    "centipede12.xml",
+];
+
+#[test]
+fn issue_16_every_shipped_robot_trains_50k_steps() {
+    for name in SHIPPED {
+        let dir = tmp(&format!("robot-{name}"));
+        let d = dir.display().to_string();
+        let f = asset(name);
+        let out = learner(&[
+            "train",
+            "--robot",
+            &f,
+            "--steps",
+            "50000",
+            "--actors",
+            "0",
+            "--envs",
+            "4",
+            "--record",
+            "none",
+            "--run-dir",
+            &d,
+            "--json",
+        ]);
+        assert_ok(&out, format_args!("train --robot {name}"));
+        let s = summary(&out);
+        assert!(s.steps >= 50_000, "{name}: {} steps", s.steps);
+        let config = std::fs::read_to_string(dir.join("config.toml")).expect("config.toml");
+        assert!(
+            config.contains("env = \"locomotion\"") && config.contains(name),
+            "{name}: config.toml does not keep the task and robot:\n{config}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn issue_16_a_robot_run_evaluates_and_runs_actor_processes() {
+    let p = IoxPrefix::new("robots");
+    let dir = tmp("robot-actors");
+    let d = dir.display().to_string();
+    let f = asset("hopper.xml");
+    let out = p
+        .learner()
+        .args([
+            "train",
+            "--robot",
+            &f,
+            "--steps",
+            "4096",
+            "--actors",
+            "1",
+            "--envs-per-actor",
+            "4",
+            "--record",
+            "none",
+            "--run-dir",
+            &d,
+            "--json",
+        ])
+        .output()
+        .expect("learner starts");
+    assert_ok(&out, "train --robot hopper.xml --actors 1");
+    let ckpt = std::fs::read_dir(dir.join("checkpoints"))
+        .expect("checkpoints")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .max()
+        .expect("a checkpoint");
+    let ev = learner(&[
+        "eval",
+        "--checkpoint",
+        &ckpt.display().to_string(),
+        "--episodes",
+        "2",
+        "--json",
+    ]);
+    assert_ok(&ev, "eval of a hopper run");
+    let j = ganglion_tests::last_json(&ev);
+    assert!(
+        j["mean_forward_speed"].as_f64().is_some_and(f64::is_finite),
+        "{j}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn issue_16_describe_reports_masses_and_refuses_with_file_and_line() {
+    let out = learner(&["describe", "--robot", &asset("half_cheetah.xml"), "--json"]);
+    assert_ok(&out, "describe --robot half_cheetah.xml");
+    let j = ganglion_tests::last_json(&out);
+    let total = j["total_mass"].as_f64().expect("total_mass");
+    assert!((total - 14.0).abs() < 1e-9, "settotalmass 14: {total}");
+    let bodies = j["bodies"].as_array().expect("bodies");
+    let sum: f64 = bodies
+        .iter()
+        .map(|b| b["mass"].as_f64().expect("mass"))
+        .sum();
+    assert!((sum - total).abs() < 1e-9 && bodies.len() == 7, "{j}");
+    assert_eq!(j["preset"], "half_cheetah");
+    let bad = tmp("bad-robot.xml");
+    std::fs::write(
+        &bad,
+        "<mujoco>\n<worldbody>\n<body name=\"b\"><joint name=\"j\"/><geom size=\"0.1\"/></body>\n</worldbody>\n<equality><weld body1=\"b\"/></equality>\n</mujoco>\n",
+    )
+    .expect("write");
+    let out = learner(&["describe", "--robot", &bad.display().to_string()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad-robot.xml:5") && err.contains("equality") && err.lines().count() == 1,
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&bad);
+}
