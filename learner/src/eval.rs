@@ -3,7 +3,7 @@
 use crate::run::RunFile;
 use anyhow::Context;
 use ganglion_common::checkpoint;
-use ganglion_common::env::{EnvKind, EnvSpec};
+use ganglion_common::env::{EnvKind, EnvSpec, robot_file};
 use ganglion_common::metrics::EvalSummary;
 use ganglion_common::policy::Policy;
 use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
@@ -24,13 +24,37 @@ struct Episode {
     metric: f64,
 }
 
-pub fn run(
-    path: &Path,
-    episodes: usize,
-    seed: u64,
-    record: Option<&Path>,
-    as_json: bool,
-) -> anyhow::Result<()> {
+/// What `eval` runs: a checkpoint, its episodes, and optionally another robot.
+pub struct EvalArgs<'a> {
+    pub checkpoint: &'a Path,
+    pub episodes: usize,
+    pub seed: u64,
+    pub record: Option<&'a Path>,
+    /// `--robot`: run the policy on this robot file instead (zero-shot transfer).
+    pub robot: Option<&'a Path>,
+    pub json: bool,
+}
+
+/// The task of the checkpoint's run on robot `path`: locomotion for walking tasks, reach for
+/// reaching ones.
+fn target_spec(source: EnvSpec, path: &Path) -> anyhow::Result<EnvSpec> {
+    let file = robot_file::load(path).context("--robot")?;
+    let kind = match source.kind {
+        EnvKind::Pr2 | EnvKind::Reach => EnvKind::Reach,
+        EnvKind::Centipede | EnvKind::Locomotion => EnvKind::Locomotion,
+    };
+    EnvSpec::with_robot(kind, Some(source.obs), Some(file)).map_err(anyhow::Error::msg)
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let EvalArgs {
+        checkpoint: path,
+        episodes,
+        seed,
+        record,
+        robot,
+        json: as_json,
+    } = args;
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
     let meta = checkpoint::read_meta(path)?;
     let run = RunFile::from_toml(
@@ -49,7 +73,26 @@ pub fn run(
     .map_err(anyhow::Error::msg)?;
     let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
         .with_context(|| "cannot evaluate")?;
-    let norm = run.ppo.normaliser(&ck.obs_stats);
+    let (env_spec, kind, probe, policy, params, norm) = match robot {
+        None => {
+            let norm = run.ppo.normaliser(&ck.obs_stats);
+            (env_spec, kind, probe, policy, ck.params, norm)
+        }
+        Some(r) => {
+            let target = target_spec(env_spec, r)?;
+            let env = target.make();
+            let t = crate::transfer::transfer(
+                &policy,
+                &ck.params,
+                &ck.obs_stats,
+                probe.layout(),
+                env.as_ref(),
+            )
+            .with_context(|| format!("cannot run {} on {}", path.display(), r.display()))?;
+            let norm = run.ppo.normaliser(&t.stats);
+            (target, target.kind, env, t.policy, t.params, norm)
+        }
+    };
     let mut rec = match record {
         Some(dir) => Some(Recorder::new(
             RecorderConfig {
@@ -80,7 +123,7 @@ pub fn run(
         results.extend(run_batch(
             env_spec,
             &policy,
-            &ck.params,
+            &params,
             &norm,
             batch,
             rec.as_mut(),

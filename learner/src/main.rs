@@ -18,6 +18,7 @@ mod run;
 mod supervisor;
 mod train;
 mod train_args;
+mod transfer;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -129,6 +130,10 @@ enum Command {
         /// Record every evaluation episode to MCAP files in this folder (eval-*.mcap).
         #[arg(long, value_name = "DIR")]
         record: Option<PathBuf>,
+        /// Run the policy on this robot file instead (zero-shot transfer to a robot with the
+        /// same node types, e.g. centipede4 → centipede8; per-joint policies are refused).
+        #[arg(long)]
+        robot: Option<PathBuf>,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -351,8 +356,16 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             episodes,
             seed,
             record,
+            robot,
             json,
-        } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
+        } => eval::run(eval::EvalArgs {
+            checkpoint: &checkpoint,
+            episodes,
+            seed,
+            record: record.as_deref(),
+            robot: robot.as_deref(),
+            json,
+        }),
         Command::Describe {
             env,
             robot,

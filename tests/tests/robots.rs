@@ -136,3 +136,76 @@ fn issue_16_describe_reports_masses_and_refuses_with_file_and_line() {
     );
     let _ = std::fs::remove_file(&bad);
 }
+
+fn train_centipede4(policy: &str, dir: &std::path::Path) -> String {
+    let d = dir.display().to_string();
+    let f = asset("centipede4.xml");
+    let out = learner(&[
+        "train",
+        "--robot",
+        &f,
+        "--policy",
+        policy,
+        "--feature-dim",
+        "8",
+        "--steps",
+        "2048",
+        "--actors",
+        "0",
+        "--envs",
+        "4",
+        "--record",
+        "none",
+        "--run-dir",
+        &d,
+        "--json",
+    ]);
+    assert_ok(&out, format_args!("train {policy} on centipede4"));
+    summary(&out).checkpoint.display().to_string()
+}
+
+#[test]
+fn issue_16_nervenet_transfers_across_body_sizes_and_per_joint_policies_are_refused() {
+    let dir = tmp("transfer-nervenet");
+    let ckpt = train_centipede4("nervenet", &dir);
+    let eval = |robot: Option<&str>| {
+        let mut args = vec!["eval", "--checkpoint", &ckpt, "--episodes", "3", "--json"];
+        let f = robot.map(asset);
+        if let Some(f) = &f {
+            args.extend(["--robot", f.as_str()]);
+        }
+        let out = learner(&args);
+        assert_ok(&out, format_args!("eval --robot {robot:?}"));
+        ganglion_tests::last_json(&out)
+    };
+    // On its own robot, the transferred policy is the policy itself.
+    assert_eq!(
+        eval(None)["mean_return"],
+        eval(Some("centipede4.xml"))["mean_return"]
+    );
+    for other in ["centipede.xml", "centipede8.xml"] {
+        let j = eval(Some(other));
+        assert!(
+            j["mean_forward_speed"].as_f64().is_some_and(f64::is_finite),
+            "{other}: {j}"
+        );
+    }
+    for (policy, needle) in [("individual", "head."), ("mlp", "mlp")] {
+        let d = tmp(&format!("transfer-{policy}"));
+        let c = train_centipede4(policy, &d);
+        let out = learner(&[
+            "eval",
+            "--checkpoint",
+            &c,
+            "--robot",
+            &asset("centipede8.xml"),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(needle) && err.contains("joint count"),
+            "{policy}: {err}"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
