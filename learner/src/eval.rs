@@ -62,7 +62,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &format!("{}: metadata 'config'", path.display()),
     )?;
     let env_spec = run.env_spec()?;
-    let kind = env_spec.kind;
     let probe = env_spec.make();
     let policy = Policy::new(
         run.spec()?,
@@ -73,26 +72,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     .map_err(anyhow::Error::msg)?;
     let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)
         .with_context(|| "cannot evaluate")?;
-    let (env_spec, kind, probe, policy, params, norm) = match robot {
-        None => {
-            let norm = run.ppo.normaliser(&ck.obs_stats);
-            (env_spec, kind, probe, policy, ck.params, norm)
-        }
-        Some(r) => {
-            let target = target_spec(env_spec, r)?;
-            let env = target.make();
-            let t = crate::transfer::transfer(
-                &policy,
-                &ck.params,
-                &ck.obs_stats,
-                probe.layout(),
-                env.as_ref(),
-            )
-            .with_context(|| format!("cannot run {} on {}", path.display(), r.display()))?;
-            let norm = run.ppo.normaliser(&t.stats);
-            (target, target.kind, env, t.policy, t.params, norm)
-        }
+    let (env_spec, probe, policy, params, stats) = match robot {
+        None => (env_spec, probe, policy, ck.params, ck.obs_stats),
+        Some(r) => on_robot(path, env_spec, probe.as_ref(), &policy, &ck, r)?,
     };
+    let kind = env_spec.kind;
+    let norm = run.ppo.normaliser(&stats);
     let mut rec = match record {
         Some(dir) => Some(Recorder::new(
             RecorderConfig {
@@ -135,6 +120,38 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     report(kind, &results, path, as_json);
     Ok(())
+}
+
+/// What is evaluated: the task, a probe env, the policy, its parameters and observation
+/// statistics.
+type Evaluated = (
+    EnvSpec,
+    Box<dyn ganglion_common::env::Env>,
+    Policy,
+    Vec<f32>,
+    ganglion_common::norm::RunningStats,
+);
+
+/// The checkpoint's policy moved onto robot file `robot` (see `transfer`).
+fn on_robot(
+    path: &Path,
+    source: EnvSpec,
+    probe: &dyn ganglion_common::env::Env,
+    policy: &Policy,
+    ck: &checkpoint::Checkpoint,
+    robot: &Path,
+) -> anyhow::Result<Evaluated> {
+    let target = target_spec(source, robot)?;
+    let env = target.make();
+    let t = crate::transfer::transfer(
+        policy,
+        &ck.params,
+        &ck.obs_stats,
+        probe.layout(),
+        env.as_ref(),
+    )
+    .with_context(|| format!("cannot run {} on {}", path.display(), robot.display()))?;
+    Ok((target, env, t.policy, t.params, t.stats))
 }
 
 /// Episodes `first..first + n` of the evaluation seeded `seed`, with weights `version`.

@@ -332,24 +332,7 @@ impl<'a, 'i> Parser<'a, 'i> {
                 };
                 (shape, pos, quat)
             }
-            ("cylinder", Some(ft)) => {
-                let (a, b) = ([ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
-                let d = frame::sub(b, a);
-                let len = frame::norm(d);
-                if len < 1e-12 {
-                    return Err(self.err(node, "attribute 'fromto': the ends coincide"));
-                }
-                let shape = Shape::Cylinder {
-                    half_length: len / 2.0,
-                    radius: positive(0, "radius")?,
-                };
-                let mid = frame::add(a, d.map(|c| c / 2.0));
-                (
-                    shape,
-                    mid,
-                    frame::between([0.0, 0.0, 1.0], d.map(|c| c / len)),
-                )
-            }
+            ("cylinder", Some(ft)) => self.cylinder_fromto(node, ft, positive(0, "radius")?)?,
             ("cylinder", None) => {
                 let shape = Shape::Cylinder {
                     half_length: positive(1, "half-length")?,
@@ -375,6 +358,32 @@ impl<'a, 'i> Parser<'a, 'i> {
             }
         };
         Ok(shape)
+    }
+
+    /// A cylinder between the two ends of `fromto` (body frame): centred on their midpoint,
+    /// its z axis along them.
+    fn cylinder_fromto(
+        &self,
+        node: Node<'a, 'i>,
+        ft: [f64; 6],
+        radius: f64,
+    ) -> Result<(Shape, [f64; 3], frame::Quat), MjcfError> {
+        let (a, b) = ([ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
+        let d = frame::sub(b, a);
+        let len = frame::norm(d);
+        if len < 1e-12 {
+            return Err(self.err(node, "attribute 'fromto': the ends coincide"));
+        }
+        let shape = Shape::Cylinder {
+            half_length: len / 2.0,
+            radius,
+        };
+        let mid = frame::add(a, d.map(|c| c / 2.0));
+        Ok((
+            shape,
+            mid,
+            frame::between([0.0, 0.0, 1.0], d.map(|c| c / len)),
+        ))
     }
 
     fn geom(&mut self, node: Node<'a, 'i>, body: usize) -> Result<(), MjcfError> {

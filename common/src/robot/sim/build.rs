@@ -150,24 +150,8 @@ pub(super) fn bodies(
         let handle = world
             .bodies
             .insert(builder.additional_mass_properties(mass));
-        for (body, offset) in &link.frames {
-            for &g in &model.bodies[*body].geoms {
-                let geom = &model.geoms[g];
-                if !touches_floor(geom) {
-                    continue;
-                }
-                let Some(cb) = geom_collider(geom, offset) else {
-                    continue;
-                };
-                let floor = floor_geom.expect("touches the floor");
-                let cb = contact_material(cb, geom, floor, settings.friction)
-                    .density(geom.density as f32)
-                    .collision_groups(groups(geom.contype, geom.conaffinity))
-                    .user_data(li as u128);
-                world
-                    .colliders
-                    .insert_with_parent(cb, handle, &mut world.bodies);
-            }
+        if let Some(floor) = floor_geom {
+            link_colliders(robot, li, handle, floor, settings.friction, world);
         }
         link_bodies.push(handle);
     }
@@ -180,6 +164,41 @@ pub(super) fn bodies(
         world.colliders.insert(cb)
     });
     (link_bodies, floor)
+}
+
+/// Colliders for link `li`'s geoms that can touch the `floor`.
+fn link_colliders(
+    robot: &Robot,
+    li: usize,
+    handle: RigidBodyHandle,
+    floor: &Geom,
+    rule: FrictionRule,
+    world: &mut PhysicsWorld,
+) {
+    let model = &robot.model;
+    for (body, offset) in &robot.articulation.links[li].frames {
+        for &g in &model.bodies[*body].geoms {
+            let geom = &model.geoms[g];
+            if !touches(geom, floor) {
+                continue;
+            }
+            let Some(cb) = geom_collider(geom, offset) else {
+                continue;
+            };
+            let cb = contact_material(cb, geom, floor, rule)
+                .density(geom.density as f32)
+                .collision_groups(groups(geom.contype, geom.conaffinity))
+                .user_data(li as u128);
+            world
+                .colliders
+                .insert_with_parent(cb, handle, &mut world.bodies);
+        }
+    }
+}
+
+/// MuJoCo's contact filter between a geom and the floor.
+fn touches(g: &Geom, floor: &Geom) -> bool {
+    (g.contype & floor.conaffinity) != 0 || (floor.contype & g.conaffinity) != 0
 }
 
 /// Friction of a robot geom against the floor.
