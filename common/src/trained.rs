@@ -65,6 +65,9 @@ pub struct TrainedPolicy {
     pub env: EnvSpec,
     pub policy: Policy,
     pub params: Vec<f32>,
+    /// The observation statistics and how they normalise (`norm` is the two combined).
+    pub obs_stats: RunningStats,
+    pub norm_settings: NormSettings,
     pub norm: Normaliser,
 }
 
@@ -88,6 +91,8 @@ impl TrainedPolicy {
             meta,
             env,
             norm: norm.normaliser(&ck.obs_stats),
+            norm_settings: norm,
+            obs_stats: ck.obs_stats,
             params: ck.params,
             policy,
         })

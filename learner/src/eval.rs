@@ -1,8 +1,9 @@
 //! `eval`: offline evaluation of a checkpoint with the deterministic mean action.
 
 use anyhow::Context;
-use ganglion_common::env::{EnvKind, EnvSpec};
+use ganglion_common::env::{EnvKind, EnvSpec, robot_file};
 use ganglion_common::metrics::EvalSummary;
+use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::Policy;
 use ganglion_common::record::{DEFAULT_ROTATE_BYTES, RecordMode, Recorder, RecorderConfig};
 use ganglion_common::rng::derive_seed;
@@ -23,19 +24,61 @@ struct Episode {
     metric: f64,
 }
 
-pub fn run(
-    path: &Path,
-    episodes: usize,
-    seed: u64,
-    record: Option<&Path>,
-    as_json: bool,
-) -> anyhow::Result<()> {
+/// What `eval` runs: a checkpoint, its episodes, and optionally another robot.
+pub struct EvalArgs<'a> {
+    pub checkpoint: &'a Path,
+    pub episodes: usize,
+    pub seed: u64,
+    pub record: Option<&'a Path>,
+    /// `--robot`: run the policy on this robot file instead (zero-shot transfer).
+    pub robot: Option<&'a Path>,
+    pub json: bool,
+}
+
+/// The task of the checkpoint's run on robot `path`: locomotion for walking tasks, reach for
+/// reaching ones.
+fn target_spec(source: EnvSpec, path: &Path) -> anyhow::Result<EnvSpec> {
+    let file = robot_file::load(path).context("--robot")?;
+    let kind = match source.kind {
+        EnvKind::Pr2 | EnvKind::Reach => EnvKind::Reach,
+        EnvKind::Centipede | EnvKind::Locomotion => EnvKind::Locomotion,
+    };
+    EnvSpec::with_robot(kind, Some(source.obs), Some(file)).map_err(anyhow::Error::msg)
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let EvalArgs {
+        checkpoint: path,
+        episodes,
+        seed,
+        record,
+        robot,
+        json: as_json,
+    } = args;
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
-    let trained = TrainedPolicy::load(path).with_context(|| "cannot evaluate")?;
-    let (meta, env_spec, policy, norm) =
-        (&trained.meta, trained.env, &trained.policy, &trained.norm);
-    let kind = env_spec.kind;
+    let TrainedPolicy {
+        meta,
+        env: env_spec,
+        policy,
+        params,
+        obs_stats,
+        norm_settings,
+        ..
+    } = TrainedPolicy::load(path).with_context(|| "cannot evaluate")?;
     let probe = env_spec.make();
+    let (env_spec, probe, policy, params, stats) = match robot {
+        None => (env_spec, probe, policy, params, obs_stats),
+        Some(r) => on_robot(
+            path,
+            env_spec,
+            probe.as_ref(),
+            &policy,
+            (&params, &obs_stats),
+            r,
+        )?,
+    };
+    let kind = env_spec.kind;
+    let norm = norm_settings.normaliser(&stats);
     let mut rec = match record {
         Some(dir) => Some(Recorder::new(
             RecorderConfig {
@@ -65,9 +108,9 @@ pub fn run(
         };
         results.extend(run_batch(
             env_spec,
-            policy,
-            &trained.params,
-            norm,
+            &policy,
+            &params,
+            &norm,
             batch,
             rec.as_mut(),
         ));
@@ -78,6 +121,32 @@ pub fn run(
     }
     report(kind, &results, path, as_json);
     Ok(())
+}
+
+/// What is evaluated: the task, a probe env, the policy, its parameters and observation
+/// statistics.
+type Evaluated = (
+    EnvSpec,
+    Box<dyn ganglion_common::env::Env>,
+    Policy,
+    Vec<f32>,
+    ganglion_common::norm::RunningStats,
+);
+
+/// The checkpoint's policy moved onto robot file `robot` (see `transfer`).
+fn on_robot(
+    path: &Path,
+    source: EnvSpec,
+    probe: &dyn ganglion_common::env::Env,
+    policy: &Policy,
+    (params, obs_stats): (&[f32], &RunningStats),
+    robot: &Path,
+) -> anyhow::Result<Evaluated> {
+    let target = target_spec(source, robot)?;
+    let env = target.make();
+    let t = crate::transfer::transfer(policy, params, obs_stats, probe.layout(), env.as_ref())
+        .with_context(|| format!("cannot run {} on {}", path.display(), robot.display()))?;
+    Ok((target, env, t.policy, t.params, t.stats))
 }
 
 /// Episodes `first..first + n` of the evaluation seeded `seed`, with weights `version`.
@@ -127,8 +196,8 @@ fn run_batch(
                 let len = envs[i].t();
                 let m = envs[i].task_metric() as f64;
                 let metric = match kind {
-                    EnvKind::Pr2 => m,
-                    EnvKind::Centipede => {
+                    EnvKind::Pr2 | EnvKind::Reach => m,
+                    EnvKind::Centipede | EnvKind::Locomotion => {
                         (m - start_metric[i]) / (len as f64 * envs[i].dt() as f64)
                     }
                 };
@@ -158,7 +227,7 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
     let (ml, _) = mean_std(eps.iter().map(|e| e.len as f64));
     let (mm, _) = mean_std(eps.iter().map(|e| e.metric));
     let success = eps.iter().filter(|e| e.metric < SUCCESS_M).count() as f64 / eps.len() as f64;
-    let pr2 = kind == EnvKind::Pr2;
+    let pr2 = matches!(kind, EnvKind::Pr2 | EnvKind::Reach);
     let j = EvalSummary {
         checkpoint: path.to_path_buf(),
         episodes: eps.len(),
@@ -181,9 +250,11 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
         eps.len()
     );
     match kind {
-        EnvKind::Pr2 => {
+        EnvKind::Pr2 | EnvKind::Reach => {
             println!("mean final distance {mm:.4} m, success rate (< {SUCCESS_M} m) {success:.2}")
         }
-        EnvKind::Centipede => println!("mean forward speed {mm:.3} m/s"),
+        EnvKind::Centipede | EnvKind::Locomotion => {
+            println!("mean forward speed {mm:.3} m/s")
+        }
     }
 }
