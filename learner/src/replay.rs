@@ -1,7 +1,7 @@
 //! `replay`: summaries, single episodes, bit-exact verification and repair of recordings.
 
 use anyhow::Context;
-use ganglion_common::env::{EnvKind, EnvSpec};
+use ganglion_common::env::{EnvKind, EnvSpec, RobotFile, robot_file};
 use ganglion_common::record::{self, EpisodeRecord, FileScan};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -276,16 +276,43 @@ fn print_episode(e: &EpisodeRecord, as_json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The robot file of the generic tasks' recordings, from the run config in the files'
+/// metadata; recordings of two different robot files must be verified one run at a time.
+fn recorded_robot(scans: &[FileScan]) -> anyhow::Result<Option<&'static RobotFile>> {
+    let mut robots = std::collections::BTreeSet::new();
+    for s in scans {
+        let Some(text) = s.metadata.get("config") else {
+            continue;
+        };
+        let label = format!("{}: metadata 'config'", s.path.display());
+        if let Some(r) = crate::run::RunFile::from_toml(text, &label)?.run.robot {
+            robots.insert(r);
+        }
+    }
+    anyhow::ensure!(
+        robots.len() <= 1,
+        "the recordings come from {} robot files: verify one run at a time",
+        robots.len()
+    );
+    robots
+        .into_iter()
+        .next()
+        .map(|r| robot_file::load(std::path::Path::new(&r)))
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 /// Re-simulates each episode from its seed and actions; every observation and pose must match
 /// bit for bit, and no file may be damaged.
 fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     let mut mismatches = Vec::new();
     let mut poses = Vec::new();
+    let robot = recorded_robot(scans)?;
     for (n, e) in episodes.iter().enumerate() {
         let kind: EnvKind = e.info.env_kind.parse().map_err(anyhow::Error::msg)?;
         let obs = e.info.obs.as_deref().map(str::parse).transpose();
         let spec = obs
-            .and_then(|o| EnvSpec::new(kind, o))
+            .and_then(|o| EnvSpec::with_robot(kind, o, robot.filter(|_| kind.is_generic())))
             .map_err(anyhow::Error::msg)?;
         let mut env = spec.make();
         env.reset(e.info.seed);

@@ -76,7 +76,7 @@ fn issue_16_a_robot_run_evaluates_and_runs_actor_processes() {
             "--envs-per-actor",
             "4",
             "--record",
-            "none",
+            "all",
             "--run-dir",
             &d,
             "--json",

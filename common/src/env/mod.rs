@@ -316,7 +316,7 @@ pub trait Env: Send {
     fn max_steps(&self) -> usize;
     /// Seconds of simulated time per env step.
     fn dt(&self) -> f32;
-    /// Physics steps of 0.01 s per env step.
+    /// Physics steps (of the model's timestep, [`Env::sim_settings`]) per env step.
     fn frame_skip(&self) -> usize;
     /// Starts a fresh episode that depends only on `seed`.
     fn reset(&mut self, seed: u64);
