@@ -27,7 +27,10 @@ const ROBOTS: [&str; 8] = [
 fn reference(files: &[PathBuf]) -> Option<Value> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let python = std::env::var("GANGLION_PYTHON").unwrap_or_else(|_| "python3".into());
+    // MuJoCo writes its warnings (settotalmass is deprecated) to MUJOCO_LOG.TXT in the
+    // working folder: keep that out of the source tree.
     let out = Command::new(&python)
+        .current_dir(std::env::temp_dir())
         .arg(root.join("tests/py/mujoco_reference.py"))
         .arg("16")
         .args(files)
