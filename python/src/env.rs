@@ -3,18 +3,59 @@
 
 use crate::errors::{env_error, value_error};
 use crate::graph::graph_dict;
-use ganglion_common::env::{Env as RustEnv, EnvKind, EnvSpec, ObsSet};
+use ganglion_common::env::{Env as RustEnv, EnvKind, EnvSpec, ObsSet, RobotFile, robot_file};
 use ganglion_common::robot::Pose3;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::PyFileNotFoundError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::path::Path;
 use std::str::FromStr;
 use std::sync::{Mutex, MutexGuard};
 
-/// The env names this build offers.
+/// The env names this build offers: the built-in tasks, then the generic ones that take a
+/// `robot`.
 #[pyfunction]
 pub fn env_names() -> Vec<&'static str> {
-    EnvKind::ALL.iter().map(|k| k.name()).collect()
+    let generic = [EnvKind::Locomotion, EnvKind::Reach];
+    EnvKind::ALL
+        .iter()
+        .chain(&generic)
+        .map(|k| k.name())
+        .collect()
+}
+
+/// The robots shipped in the package for the generic tasks, by name (`ant`, `hopper`,
+/// `centipede4`, …).
+#[pyfunction]
+pub fn robot_names() -> Vec<String> {
+    robot_file::shipped()
+        .iter()
+        .map(|f| stem(&f.path))
+        .collect()
+}
+
+fn stem(path: &str) -> String {
+    let name = path.rsplit('/').next().unwrap_or(path);
+    name.trim_end_matches(".xml").to_string()
+}
+
+/// `robot` as a shipped robot's name, else as an MJCF file's path.
+fn robot(name_or_path: &str) -> PyResult<&'static RobotFile> {
+    if let Some(f) = robot_file::shipped()
+        .into_iter()
+        .find(|f| stem(&f.path) == name_or_path)
+    {
+        return Ok(f);
+    }
+    let path = Path::new(name_or_path);
+    if !path.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "{name_or_path}: no such robot file, and not a shipped robot ({})",
+            robot_names().join(", ")
+        )));
+    }
+    robot_file::load(path).map_err(|e| value_error(e.to_string()))
 }
 
 /// The observation sets `env` offers, its default first.
@@ -24,11 +65,13 @@ pub fn obs_sets(env: &str) -> PyResult<Vec<&'static str>> {
     Ok(kind.obs_sets().iter().map(|o| o.name()).collect())
 }
 
-/// The task `env` with observation set `obs` (its default when `None`).
-pub fn spec(env: &str, obs: Option<&str>) -> PyResult<EnvSpec> {
+/// The task `env` with observation set `obs` (its default when `None`) on `robot` (the
+/// generic tasks only; their default robot when `None`).
+pub fn spec(env: &str, obs: Option<&str>, robot_name: Option<&str>) -> PyResult<EnvSpec> {
     let kind = EnvKind::from_str(env).map_err(value_error)?;
     let obs = obs.map(ObsSet::from_str).transpose().map_err(value_error)?;
-    EnvSpec::new(kind, obs).map_err(value_error)
+    let file = robot_name.map(robot).transpose()?;
+    EnvSpec::with_robot(kind, obs, file).map_err(value_error)
 }
 
 /// The bits of `action` as a slice, refused unless it has `n` values.
@@ -62,6 +105,7 @@ pub struct Env {
     /// Behind a mutex only so the class is `Sync`: `&mut self` methods reach it with
     /// `get_mut`, without locking.
     env: Mutex<Box<dyn RustEnv>>,
+    spec: EnvSpec,
     started: bool,
 }
 
@@ -78,10 +122,12 @@ impl Env {
 #[pymethods]
 impl Env {
     #[new]
-    #[pyo3(signature = (env, obs=None))]
-    fn new(env: &str, obs: Option<&str>) -> PyResult<Self> {
+    #[pyo3(signature = (env, obs=None, robot=None))]
+    fn new(env: &str, obs: Option<&str>, robot: Option<&str>) -> PyResult<Self> {
+        let spec = spec(env, obs, robot)?;
         Ok(Env {
-            env: Mutex::new(spec(env, obs)?.make()),
+            env: Mutex::new(spec.make()),
+            spec,
             started: false,
         })
     }
@@ -121,6 +167,11 @@ impl Env {
     #[getter]
     fn name(&self) -> &'static str {
         self.env().kind().name()
+    }
+    /// The robot file of a generic task (None for pr2 and centipede).
+    #[getter]
+    fn robot(&self) -> Option<String> {
+        self.spec.robot_file().map(|f| f.path.clone())
     }
     #[getter]
     fn obs_set(&self) -> &'static str {

@@ -24,6 +24,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(env::env_names, m)?)?;
     m.add_function(wrap_pyfunction!(env::obs_sets, m)?)?;
+    m.add_function(wrap_pyfunction!(env::robot_names, m)?)?;
     m.add_function(wrap_pyfunction!(vec_env::auto_reset_seed, m)?)?;
     m.add("__version__", ganglion_common::VERSION)?;
     m.add("REVISION", ganglion_common::REVISION)?;

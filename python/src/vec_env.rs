@@ -106,8 +106,14 @@ pub struct VecEnv {
 #[pymethods]
 impl VecEnv {
     #[new]
-    #[pyo3(signature = (env, n_envs, obs=None, threads=1))]
-    fn new(env: &str, n_envs: usize, obs: Option<&str>, threads: usize) -> PyResult<Self> {
+    #[pyo3(signature = (env, n_envs, obs=None, threads=1, robot=None))]
+    fn new(
+        env: &str,
+        n_envs: usize,
+        obs: Option<&str>,
+        threads: usize,
+        robot: Option<&str>,
+    ) -> PyResult<Self> {
         if !(1..=4096).contains(&n_envs) {
             return Err(value_error(format!(
                 "n_envs = {n_envs} is out of range [1, 4096]"
@@ -118,7 +124,7 @@ impl VecEnv {
                 "threads = {threads} is out of range [1, 256]"
             )));
         }
-        let spec = spec(env, obs)?;
+        let spec = spec(env, obs, robot)?;
         let mut slots: Vec<Slot> = (0..n_envs)
             .map(|_| Slot {
                 env: Mutex::new(spec.make()),

@@ -131,3 +131,29 @@ def test_errors_are_python_exceptions_with_the_rust_message():
     with pytest.raises(ganglion.EpisodeOverError, match="call reset first"):
         env.step(np.zeros(7, np.float32))
     assert issubclass(ganglion.EpisodeOverError, ganglion.Error)
+
+
+@pytest.mark.parametrize("env,robot", [("locomotion", "hopper"), ("locomotion", "ant"), ("locomotion", "centipede4"),
+                                       ("reach", None)])
+def test_the_generic_tasks_on_shipped_robots_pass_check_env(env, robot):
+    e = ganglion.make(env, robot=robot)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(e.unwrapped)
+    other = [str(w.message) for w in caught if not any(u in str(w.message) for u in UNAVOIDABLE)]
+    assert other == []
+    assert robot is None or e.unwrapped.native.robot.endswith(f"{robot}.xml")
+
+
+def test_a_robot_file_runs_and_a_bad_one_is_refused(tmp_path):
+    assert {"ant", "half_cheetah", "hopper", "walker2d", "centipede4"} <= set(ganglion.robot_names())
+    with pytest.raises(FileNotFoundError, match="no such robot file"):
+        ganglion.make("locomotion", robot=str(tmp_path / "none.xml"))
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<mujoco model="x">\n<worldbody>\n<body name="b">\n<joint name="j" type="hinge"/>\n'
+                   '<geom type="sphere" size="0.1"/>\n</body>\n</worldbody>\n<equality><weld body1="b"/></equality>\n'
+                   '</mujoco>\n')
+    with pytest.raises(ValueError, match="bad.xml:8"):
+        ganglion.make("locomotion", robot=str(bad))
+    with pytest.raises(ValueError, match="generic tasks"):
+        ganglion.make("pr2", robot="ant")

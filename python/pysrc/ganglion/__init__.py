@@ -21,6 +21,7 @@ from ganglion._native import (
     auto_reset_seed,
     env_names,
     obs_sets,
+    robot_names,
 )
 from ganglion.envs import GanglionEnv, make, register_all
 from ganglion.policy import Policy
@@ -39,6 +40,7 @@ __all__ = [
     "env_names",
     "auto_reset_seed",
     "obs_sets",
+    "robot_names",
     "__version__",
     "REVISION",
 ]

@@ -27,9 +27,13 @@ def register_all() -> None:
             gymnasium.register(id=env_id(name), entry_point="ganglion.envs:GanglionEnv", kwargs={"env": name})
 
 
-def make(env: str, obs: str | None = None, render_mode: str | None = None, **task: Any) -> gymnasium.Env:
-    """A ``gymnasium.Env`` of task ``env`` ("pr2" or "centipede") with observation set ``obs``
-    (the task's default when None; see ``ganglion.obs_sets(env)``), made through
+def make(env: str, obs: str | None = None, robot: str | None = None, render_mode: str | None = None,
+         **task: Any) -> gymnasium.Env:
+    """A ``gymnasium.Env`` of task ``env`` with observation set ``obs`` (the task's default when
+    None; see ``ganglion.obs_sets(env)``). ``env`` is "pr2" or "centipede" (built-in robots), or
+    the generic "locomotion" or "reach" on ``robot``: a shipped robot's name
+    (``ganglion.robot_names()``: ant, half_cheetah, hopper, walker2d, centipede4, …) or an MJCF
+    file's path (default: ant for locomotion, the PR2 arm for reach). Made through
     ``gymnasium.make`` (so it has a spec and Gymnasium's order and API checks;
     ``env.unwrapped`` is the :class:`GanglionEnv`).
 
@@ -40,7 +44,7 @@ def make(env: str, obs: str | None = None, render_mode: str | None = None, **tas
     if env not in _native.env_names():
         raise ValueError(f"unknown env {env!r} ({' or '.join(_native.env_names())})")
     register_all()
-    return gymnasium.make(env_id(env), obs=obs, render_mode=render_mode)
+    return gymnasium.make(env_id(env), obs=obs, robot=robot, render_mode=render_mode)
 
 
 class GanglionEnv(gymnasium.Env):
@@ -56,10 +60,11 @@ class GanglionEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, env: str = "pr2", obs: str | None = None, render_mode: str | None = None):
+    def __init__(self, env: str = "pr2", obs: str | None = None, robot: str | None = None,
+                 render_mode: str | None = None):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not offered (record MCAP files with eval --record instead)")
-        self._env = _native.Env(env, obs)
+        self._env = _native.Env(env, obs, robot)
         self.render_mode = None
         self.observation_space = spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), np.float32)
         self.action_space = spaces.Box(self._env.action_low, self._env.action_high, dtype=np.float32)
@@ -98,7 +103,7 @@ class GanglionEnv(gymnasium.Env):
     def _info(self, done: bool) -> dict:
         m = self._env.task_metric
         info: dict[str, Any] = {"diverged": False}
-        if self._env.name == "pr2":
+        if self._env.name in ("pr2", "reach"):
             info["distance"] = m
             if done:
                 info["final_distance"] = m

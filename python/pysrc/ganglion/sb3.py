@@ -21,8 +21,9 @@ class VecEnv(_VecEnv, _SB3VecEnv):
     takes a ``VecEnv`` (``PPO("MlpPolicy", ganglion.sb3.VecEnv("pr2", 8))``, ``VecMonitor``,
     ``VecNormalize``)."""
 
-    def __init__(self, env: str, n_envs: int, seed: int | None = None, obs: str | None = None, threads: int = 1):
-        _VecEnv.__init__(self, env, n_envs, seed=seed, obs=obs, threads=threads)
+    def __init__(self, env: str, n_envs: int, seed: int | None = None, obs: str | None = None, threads: int = 1,
+                 robot: str | None = None):
+        _VecEnv.__init__(self, env, n_envs, seed=seed, obs=obs, threads=threads, robot=robot)
         seeds = self._seeds
         _SB3VecEnv.__init__(self, n_envs, self.observation_space, self.action_space)
         self._seeds = seeds

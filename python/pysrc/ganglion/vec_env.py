@@ -30,10 +30,11 @@ class VecEnv:
     ``env_method`` / ``env_is_wrapped``, ``close``.
     """
 
-    def __init__(self, env: str, n_envs: int, seed: int | None = None, obs: str | None = None, threads: int = 1):
-        self._native = _native.VecEnv(env, n_envs, obs, threads)
+    def __init__(self, env: str, n_envs: int, seed: int | None = None, obs: str | None = None, threads: int = 1,
+                 robot: str | None = None):
+        self._native = _native.VecEnv(env, n_envs, obs, threads, robot)
         # One Python-side env for what is the same in every env: spaces, graph, metadata.
-        self._proto = GanglionEnv(env, obs=obs)
+        self._proto = GanglionEnv(env, obs=obs, robot=robot)
         self.env_name = env
         self.num_envs = n_envs
         self.observation_space = self._proto.observation_space
@@ -47,7 +48,7 @@ class VecEnv:
         if seed is not None:
             self.seed(seed)
         self._actions: np.ndarray | None = None
-        self._is_pr2 = env == "pr2"
+        self._is_pr2 = env in ("pr2", "reach")
         self._closed = False
 
     # -- seeding ------------------------------------------------------------------------

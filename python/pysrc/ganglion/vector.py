@@ -22,16 +22,16 @@ _SEED_BOUND = 2**63
 class VectorEnv(_GymVectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, env: str, num_envs: int, obs: str | None = None, threads: int = 1):
-        self._native = _native.VecEnv(env, num_envs, obs, threads)
-        proto = GanglionEnv(env, obs=obs)
+    def __init__(self, env: str, num_envs: int, obs: str | None = None, threads: int = 1, robot: str | None = None):
+        self._native = _native.VecEnv(env, num_envs, obs, threads, robot)
+        proto = GanglionEnv(env, obs=obs, robot=robot)
         self.num_envs = num_envs
         self.single_observation_space = proto.observation_space
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(proto.observation_space, num_envs)
         self.action_space = batch_space(proto.action_space, num_envs)
         self.render_mode = None
-        self._key = "distance" if env == "pr2" else "x_position"
+        self._key = "distance" if env in ("pr2", "reach") else "x_position"
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         if options:
