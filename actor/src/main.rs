@@ -17,10 +17,8 @@ use ganglion_common::rollout::{EnvGroup, RolloutMut};
 use ganglion_common::run::{PipelineFile, RunSection};
 use ganglion_common::signals;
 use ganglion_common::wire::{self, RolloutHeader};
-use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 #[derive(Parser)]
 #[command(
@@ -159,92 +157,30 @@ struct Actor {
 
 impl Actor {
     fn serve(mut self) -> anyhow::Result<Exit> {
-        let run = self.run_id.clone();
-        let node = wire::node(&format!("ganglion-actor-{run}-{}", self.slot))?;
-        let weights = wire::weights(&node, &run, self.slots)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("weights subscriber: {e:?}"))?;
         let shape = self.group.shape(self.n_steps);
-        let deadline = wire::BACKPRESSURE_TIMEOUT;
-        let rollouts = wire::rollouts(&node, &run, self.slots)?
-            .publisher_builder()
-            .initial_max_slice_len(shape.len())
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                if info.elapsed_time > deadline {
-                    iceoryx2::port::BackpressureAction::DiscardData
-                } else {
-                    iceoryx2::port::BackpressureAction::Retry
-                }
-            })
-            .create()
-            .map_err(|e| anyhow::anyhow!("rollout publisher: {e:?}"))?;
-        let listener = wire::to_actors(&node, &run, self.slots)?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("event listener: {e:?}"))?;
-        let notifier = wire::to_learner(&node, &run, self.slots)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
-        let waitset = wire::waitset()?;
-        let _wake = waitset
-            .attach_notification(&listener)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let _tick = waitset
-            .attach_interval(wire::TICK)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let tag = wire::run_tag(&run);
-        let learner = wire::learner_node_name(&run);
+        let mut link = wire::ActorLink::open(&self.run_id, self.slot, self.slots, shape.len())?;
+        let tag = link.tag();
         let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
-        let mut last_heard = Instant::now();
         let mut done_version: Option<u64> = None;
         let fault = FaultPoint::from_env(self.slot, self.incarnation)?;
-        let restart_id = wire::ev_restart(self.slot as usize);
         let mut sent: u32 = 0;
         loop {
-            let (mut stop, mut restart) = (false, false);
-            let _ = waitset.wait_and_process_once_with_timeout(
-                |_| {
-                    let _ = listener.try_wait(|ev| {
-                        last_heard = Instant::now();
-                        stop |= ev.id == wire::EV_STOP;
-                        restart |= ev.id == restart_id;
-                    });
-                    CallbackProgression::Continue
-                },
-                wire::TICK,
-            );
-            if restart {
-                eprintln!(
-                    "ganglion-actor {}: the learner refused a rollout of this actor (incarnation {}), so its envs are ahead of the learner's; exiting for a fresh actor to take the slot",
-                    self.slot, self.incarnation
-                );
-                return Ok(Exit::Restart);
+            match link.wait()? {
+                wire::Heard::Restart => {
+                    eprintln!(
+                        "ganglion-actor {}: the learner refused a rollout of this actor (incarnation {}), so its envs are ahead of the learner's; exiting for a fresh actor to take the slot",
+                        self.slot, self.incarnation
+                    );
+                    return Ok(Exit::Restart);
+                }
+                wire::Heard::Stop => return Ok(Exit::Done),
+                wire::Heard::Nothing if signals::stop_requested() => return Ok(Exit::Done),
+                wire::Heard::Nothing => {}
             }
-            if stop || signals::stop_requested() {
-                return Ok(Exit::Done);
-            }
-            if last_heard.elapsed() > wire::LEARNER_SILENCE
-                && (!wire::node_alive(&learner)?
-                    || last_heard.elapsed() > 3 * wire::LEARNER_SILENCE)
-            {
-                anyhow::bail!(
-                    "the learner is gone (no heartbeat for {:.1} s)",
-                    last_heard.elapsed().as_secs_f64()
-                );
-            }
-            let mut newest = None;
-            while let Some(s) = weights
-                .receive()
-                .map_err(|e| anyhow::anyhow!("weights receive: {e:?}"))?
-            {
-                newest = Some(s);
-            }
-            let Some(sample) = newest else { continue };
-            let h = *sample.user_header();
+            let Some(sample) = link.newest_weights()? else {
+                continue;
+            };
+            let h = *sample.header();
             if done_version.is_some_and(|v| h.version <= v) {
                 continue;
             }
@@ -258,14 +194,12 @@ impl Actor {
                     continue;
                 }
             };
-            let mut out = rollouts
-                .loan_slice(shape.len())
-                .map_err(|e| anyhow::anyhow!("rollout loan: {e:?}"))?;
+            let mut out = link.loan_rollout()?;
             let view = RolloutMut::new(shape, out.payload_mut());
             self.group
                 .collect_into(&self.policy, params, &norm, h.version, view);
             drop(sample);
-            *out.user_header_mut() = RolloutHeader::new(
+            let header = RolloutHeader::new(
                 tag,
                 self.slot,
                 (self.incarnation, sent),
@@ -274,10 +208,7 @@ impl Actor {
                 shape,
             );
             fault.before_send(sent + 1);
-            let reached = out
-                .send()
-                .map_err(|e| anyhow::anyhow!("rollout send: {e:?}"))?;
-            let _ = notifier.notify_with_custom_event_id(wire::EV_ROLLOUT);
+            let reached = link.send_rollout(out, header)?;
             sent += 1;
             fault.after_send(sent);
             if reached == 0 {

@@ -9,13 +9,7 @@ use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::Normaliser;
 use ganglion_common::rollout::{Rollout, RolloutShape};
 use ganglion_common::signals;
-use ganglion_common::wire::{self, Reject, RolloutHeader, WeightsHeader};
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
+use ganglion_common::wire::{self, LearnerLink, Reject, RolloutHeader, WeightsHeader};
 use std::ops::Range;
 use std::path::PathBuf;
 
@@ -45,18 +39,9 @@ pub struct PipelineArgs {
 }
 
 pub struct Pipeline {
-    ports: Ports,
+    // The supervisor (in `book`) stops its actors before the link's heartbeat ends.
     book: Book,
-}
-
-/// The learner's iceoryx2 ports; dropped before their node.
-struct Ports {
-    weights: Publisher<wire::Ipc, [f32], WeightsHeader>,
-    rollouts: Subscriber<wire::Ipc, [f32], RolloutHeader>,
-    wake: Listener<wire::Ipc>,
-    notifier: Notifier<wire::Ipc>,
-    waitset: WaitSet<wire::Ipc>,
-    _node: Node<wire::Ipc>,
+    link: LearnerLink,
 }
 
 /// Per-slot bookkeeping and the actor processes.
@@ -104,27 +89,7 @@ impl Pipeline {
             );
         }
         let run = &a.run_id;
-        let node = wire::node(&wire::learner_node_name(run))?;
-        let n_weights = WeightsHeader::payload_len(n_params, obs_dim);
-        let weights = wire::weights(&node, run, a.slots)?
-            .publisher_builder()
-            .initial_max_slice_len(n_weights)
-            .max_loaned_samples(1)
-            .create()
-            .map_err(|e| anyhow::anyhow!("weights publisher: {e:?}"))?;
-        let rollouts = wire::rollouts(&node, run, a.slots)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("rollout subscriber: {e:?}"))?;
-        let wake = wire::to_learner(&node, run, a.slots)?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("event listener: {e:?}"))?;
-        let notifier = wire::to_actors(&node, run, a.slots)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("event notifier: {e:?}"))?;
-        let waitset = wire::waitset()?;
+        let link = LearnerLink::open(run, a.slots, WeightsHeader::payload_len(n_params, obs_dim))?;
         let supervisor = Supervisor::start(Launch {
             bin: if a.spawn {
                 supervisor::actor_bin()?
@@ -132,23 +97,15 @@ impl Pipeline {
                 PathBuf::new()
             },
             run_dir: a.run_dir.clone(),
-            run_id: a.run_id.clone(),
             slots: a.slots,
             spawn: a.spawn,
             first_incarnation: a.first_incarnation,
+            control: link.control(),
         })?;
         Ok(Pipeline {
-            ports: Ports {
-                weights,
-                rollouts,
-                wake,
-                notifier,
-                waitset,
-                _node: node,
-            },
             book: Book {
                 supervisor,
-                tag: wire::run_tag(run),
+                tag: link.tag(),
                 slots: a.slots,
                 envs_per_actor: a.envs_per_actor,
                 current: vec![a.first_incarnation; a.slots],
@@ -159,6 +116,7 @@ impl Pipeline {
                 dropped: 0,
                 respawns: 0,
             },
+            link,
         })
     }
 
@@ -188,90 +146,38 @@ impl Pipeline {
         tracker: &EnvTracker,
         log: &mut dyn FnMut(&str),
     ) -> Result<Batch, Halt> {
-        let (ports, book) = (&self.ports, &mut self.book);
-        ports.publish(book.tag, version, params, norm)?;
-        let per_actor = shape.with_envs(book.envs_per_actor);
-        let mut batch = Batch {
-            rollout: Rollout::zeros(shape),
-            restarted: Vec::new(),
+        let (link, book) = (&self.link, &mut self.book);
+        link.publish_weights(version, params, norm)
+            .map_err(anyhow::Error::from)?;
+        let mut round = Round {
+            version,
+            shape: shape.with_envs(book.envs_per_actor),
+            got: vec![false; book.slots],
+            batch: Batch {
+                rollout: Rollout::zeros(shape),
+                restarted: Vec::new(),
+            },
         };
-        let mut got = vec![false; book.slots];
-        let _guard = ports
-            .waitset
-            .attach_notification(&ports.wake)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let _tick = ports
-            .waitset
-            .attach_interval(wire::TICK)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
         let mut waited = std::time::Instant::now();
-        while got.iter().any(|g| !g) {
+        while round.got.iter().any(|g| !g) {
             if waited.elapsed() > std::time::Duration::from_secs(10) {
-                let missing: Vec<usize> = (0..book.slots).filter(|k| !got[*k]).collect();
+                let missing: Vec<usize> = (0..book.slots).filter(|k| !round.got[*k]).collect();
                 log(&format!(
                     "still waiting for the rollouts of version {version} from actors {missing:?}"
                 ));
                 waited = std::time::Instant::now();
             }
-            let _ = ports
-                .waitset
-                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wire::TICK);
-            let _ = ports.wake.try_wait(|_| {});
+            link.wait(wire::TICK).map_err(anyhow::Error::from)?;
             if signals::stop_requested() {
                 return Err(Halt::Interrupted);
             }
-            // Late and respawned subscribers get the current weights from the history.
-            let _ = ports.weights.update_connections();
             book.supervision(log)?;
-            while let Some(s) = ports
-                .rollouts
-                .receive()
-                .map_err(|e| anyhow::anyhow!("rollout receive: {e:?}"))?
-            {
-                let h = *s.user_header();
-                match book.accept(&h, version, per_actor, s.payload(), &got, tracker) {
-                    Ok(slot) => {
-                        if got[slot] {
-                            log(&format!(
-                                "actor {slot}'s new incarnation {} sent version {version} too: its rollout replaces its predecessor's, whose envs are gone",
-                                h.incarnation
-                            ));
-                        }
-                        let first = slot * book.envs_per_actor;
-                        batch.rollout.place(first, per_actor, s.payload());
-                        let envs = first..first + book.envs_per_actor;
-                        // A rollout of a newer incarnation may replace one already placed.
-                        batch.restarted.retain(|(r, _)| *r != envs);
-                        if h.seq == 0 && book.used[slot] != h.incarnation {
-                            // Another actor took the slot: its envs started as `env_start` says.
-                            let restart = match wire::env_start(h.incarnation, false) {
-                                wire::EnvStart::Fresh(r) => r,
-                                wire::EnvStart::Restore => 0,
-                            };
-                            batch.restarted.push((envs, restart));
-                        }
-                        book.follow(slot, h.incarnation);
-                        got[slot] = true;
-                    }
-                    Err(Refused { why, restart }) => {
-                        book.dropped += 1;
-                        let then = if restart {
-                            let _ = ports
-                                .notifier
-                                .notify_with_custom_event_id(wire::ev_restart(h.actor as usize));
-                            "; its envs are now ahead of the learner's cursors, so it is told to restart"
-                        } else {
-                            ""
-                        };
-                        log(&format!(
-                            "dropped a rollout (actor {}, incarnation {}, rollout {}, version {}): {why}{then}",
-                            h.actor, h.incarnation, h.seq, h.version
-                        ));
-                    }
-                }
-            }
+            link.receive_rollouts(|h, payload| {
+                book.take(link, &mut round, h, payload, tracker, log);
+            })
+            .map_err(anyhow::Error::from)?;
         }
-        Ok(batch)
+        Ok(round.batch)
     }
 
     /// Stops the actors and releases the services.
@@ -280,21 +186,69 @@ impl Pipeline {
     }
 }
 
-impl Ports {
-    fn publish(
-        &self,
-        tag: u64,
-        version: u64,
-        params: &[f32],
-        norm: &Normaliser,
-    ) -> anyhow::Result<()> {
-        wire::send_weights(&self.weights, tag, version, params, norm)?;
-        let _ = self.notifier.notify_with_custom_event_id(wire::EV_WEIGHTS);
-        Ok(())
-    }
+/// One version's collection: the batch so far and which slots it has.
+struct Round {
+    version: u64,
+    /// One slot's rollout shape.
+    shape: RolloutShape,
+    got: Vec<bool>,
+    batch: Batch,
 }
 
 impl Book {
+    /// Places a received rollout into the round's batch, or drops it (and tells its actor to
+    /// restart when its envs moved on without the learner).
+    fn take(
+        &mut self,
+        link: &LearnerLink,
+        round: &mut Round,
+        h: &RolloutHeader,
+        payload: &[f32],
+        tracker: &EnvTracker,
+        log: &mut dyn FnMut(&str),
+    ) {
+        let version = round.version;
+        match self.accept(h, version, round.shape, payload, &round.got, tracker) {
+            Ok(slot) => {
+                if round.got[slot] {
+                    log(&format!(
+                        "actor {slot}'s new incarnation {} sent version {version} too: its rollout replaces its predecessor's, whose envs are gone",
+                        h.incarnation
+                    ));
+                }
+                let first = slot * self.envs_per_actor;
+                let batch = &mut round.batch;
+                batch.rollout.place(first, round.shape, payload);
+                let envs = first..first + self.envs_per_actor;
+                // A rollout of a newer incarnation may replace one already placed.
+                batch.restarted.retain(|(r, _)| *r != envs);
+                if h.seq == 0 && self.used[slot] != h.incarnation {
+                    // Another actor took the slot: its envs started as `env_start` says.
+                    let restart = match wire::env_start(h.incarnation, false) {
+                        wire::EnvStart::Fresh(r) => r,
+                        wire::EnvStart::Restore => 0,
+                    };
+                    batch.restarted.push((envs, restart));
+                }
+                self.follow(slot, h.incarnation);
+                round.got[slot] = true;
+            }
+            Err(Refused { why, restart }) => {
+                self.dropped += 1;
+                let then = if restart {
+                    link.tell_restart(h.actor as usize);
+                    "; its envs are now ahead of the learner's cursors, so it is told to restart"
+                } else {
+                    ""
+                };
+                log(&format!(
+                    "dropped a rollout (actor {}, incarnation {}, rollout {}, version {}): {why}{then}",
+                    h.actor, h.incarnation, h.seq, h.version
+                ));
+            }
+        }
+    }
+
     /// The slot of a valid rollout of `version`, or why it is dropped.
     ///
     /// The learner's cursors follow one incarnation per slot (`used`) through an unbroken run

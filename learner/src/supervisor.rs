@@ -1,10 +1,9 @@
 //! The actor processes of a run: spawning, heartbeat, noticing deaths and respawning.
 //!
 //! One thread owns the children. Every [`POLL`] it reaps exited children and respawns them in
-//! the same slot with the next incarnation, and every [`wire::TICK`] it sends a heartbeat on
-//! `to-actors`. The main thread hears about spawns and deaths through a channel. The thread
-//! that spawns the children outlives them, since `PR_SET_PDEATHSIG` fires when the parent
-//! *thread* exits.
+//! the same slot with the next incarnation (the heartbeat is the learner link's own thread).
+//! The main thread hears about spawns and deaths through a channel. The thread that spawns the
+//! children outlives them, since `PR_SET_PDEATHSIG` fires when the parent *thread* exits.
 
 use anyhow::Context;
 use crossbeam::channel::{Receiver, Sender, unbounded};
@@ -51,12 +50,13 @@ pub struct Supervisor {
 pub struct Launch {
     pub bin: PathBuf,
     pub run_dir: PathBuf,
-    pub run_id: String,
     pub slots: usize,
     /// Whether to start actors at all (`--spawn none` does not).
     pub spawn: bool,
     /// First incarnation of each slot at this learner start.
     pub first_incarnation: u32,
+    /// Stops the actors at the end.
+    pub control: wire::ActorControl,
 }
 
 /// The actor binary: `GANGLION_ACTOR_BIN`, else `ganglion-actor` beside this executable.
@@ -78,18 +78,11 @@ impl Supervisor {
     pub fn start(launch: Launch) -> anyhow::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = unbounded();
-        let (ready_tx, ready_rx) = unbounded();
         let flag = stop.clone();
         let thread = std::thread::Builder::new()
             .name("supervisor".into())
-            .spawn(move || supervise(launch, flag, tx, ready_tx))
+            .spawn(move || supervise(launch, flag, tx))
             .context("cannot start the supervisor thread")?;
-        // The thread's node and notifier must exist before actors look for them.
-        match ready_rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => anyhow::bail!(e),
-            Err(_) => anyhow::bail!("the supervisor thread died while starting"),
-        }
         Ok(Supervisor {
             stop,
             thread: Some(thread),
@@ -179,28 +172,7 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-fn supervise(
-    l: Launch,
-    stop: Arc<AtomicBool>,
-    tx: Sender<Event>,
-    ready: Sender<Result<(), String>>,
-) {
-    let setup = || -> anyhow::Result<_> {
-        let node = wire::node(&format!("ganglion-supervisor-{}", l.run_id))?;
-        let notifier = wire::to_actors(&node, &l.run_id, l.slots)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("heartbeat notifier: {e:?}"))?;
-        Ok((node, notifier))
-    };
-    let (node, notifier) = match setup() {
-        Ok(x) => x,
-        Err(e) => {
-            let _ = ready.send(Err(format!("{e:#}")));
-            return;
-        }
-    };
-    let _ = ready.send(Ok(()));
+fn supervise(l: Launch, stop: Arc<AtomicBool>, tx: Sender<Event>) {
     let mut slots: Vec<Slot> = (0..l.slots)
         .map(|_| Slot {
             child: None,
@@ -217,12 +189,7 @@ fn supervise(
             }
         }
     }
-    let mut last_beat = Instant::now() - wire::TICK;
     while !stop.load(Ordering::SeqCst) {
-        if last_beat.elapsed() >= wire::TICK {
-            let _ = notifier.notify_with_custom_event_id(wire::EV_HEARTBEAT);
-            last_beat = Instant::now();
-        }
         for (i, s) in slots.iter_mut().enumerate() {
             let Some(status) = s.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) else {
                 continue;
@@ -233,22 +200,22 @@ fn supervise(
                 status: describe(status),
             });
             // Dead-node detection: release what the dead actor held in shared memory.
-            let _ = node.try_cleanup_dead_nodes();
+            let _ = wire::clean_stale();
             if let Some(why) = s.count_death(i, status) {
                 let _ = tx.send(Event::Failed(why));
-                stop_all(&mut slots, &notifier);
+                stop_all(&mut slots, &l.control);
                 return;
             }
             s.incarnation += 1;
             if !start(&l, i, s, &tx) {
-                stop_all(&mut slots, &notifier);
+                stop_all(&mut slots, &l.control);
                 return;
             }
         }
         std::thread::sleep(POLL);
     }
-    stop_all(&mut slots, &notifier);
-    let _ = node.try_cleanup_dead_nodes();
+    stop_all(&mut slots, &l.control);
+    let _ = wire::clean_stale();
 }
 
 fn start(l: &Launch, i: usize, s: &mut Slot, tx: &Sender<Event>) -> bool {
@@ -273,9 +240,9 @@ fn start(l: &Launch, i: usize, s: &mut Slot, tx: &Sender<Event>) -> bool {
     }
 }
 
-/// The stop event, then up to [`STOP_GRACE`] for the actors to exit, then SIGKILL.
-fn stop_all(slots: &mut [Slot], notifier: &iceoryx2::port::notifier::Notifier<wire::Ipc>) {
-    let _ = notifier.notify_with_custom_event_id(wire::EV_STOP);
+/// The stop event (repeated by the heartbeat thread), then up to [`STOP_GRACE`] for the actors to exit, then SIGKILL.
+fn stop_all(slots: &mut [Slot], control: &wire::ActorControl) {
+    control.stop_actors();
     let t0 = Instant::now();
     loop {
         let mut alive = 0;
@@ -292,7 +259,6 @@ fn stop_all(slots: &mut [Slot], notifier: &iceoryx2::port::notifier::Notifier<wi
             }
             return;
         }
-        let _ = notifier.notify_with_custom_event_id(wire::EV_STOP);
         std::thread::sleep(POLL);
     }
 }

@@ -9,10 +9,17 @@
 //!   off, so no rollout is ever overwritten unread.
 //! - `to-actors` (event): [`EV_WEIGHTS`], [`EV_HEARTBEAT`], [`EV_STOP`], [`ev_restart`].
 //! - `to-learner` (event): [`EV_ROLLOUT`]; a dead actor's notifier raises [`EV_ACTOR_DEAD`].
+//!
+//! The two ends are [`LearnerLink`] and [`ActorLink`]: they own the ports, the WaitSet, the
+//! heartbeat and the loan and send of samples, so the binaries never touch iceoryx2.
 
+mod actor;
 mod header;
+mod learner;
 
+pub use actor::{ActorLink, Heard, RolloutLoan, Weights};
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
+pub use learner::{ActorControl, LearnerLink, STOP_REPEAT};
 
 /// Loans a weights sample, writes `params` and `norm` into it and sends it.
 pub fn send_weights(
@@ -101,6 +108,10 @@ pub type EventService = event::PortFactory<Ipc>;
 pub enum WireError {
     #[error("iceoryx2: {what}: {detail}")]
     Iox { what: String, detail: String },
+    #[error("link: {what}: {detail}")]
+    Link { what: String, detail: String },
+    #[error("the learner is gone (no heartbeat for {0:.1} s)")]
+    LearnerGone(f64),
 }
 
 fn iox<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> WireError + '_ {
