@@ -6,18 +6,22 @@
 //! stop, when the learner's node dies or falls silent, or when its parent dies.
 //!
 //! With `train --spawn none` the learner starts no actors; start one per slot by hand with
-//! `ganglion-actor --run-dir D --actor-id K`.
+//! `ganglion-actor --run-dir D --actor-id K`. On another host, `train --listen tcp/ADDR:PORT`
+//! and `ganglion-actor --connect tcp/HOST:PORT --actor-id K` (`join.rs`): the actor needs no
+//! run folder, since it learns the run over iceoryx2's Zenoh link.
+
+mod join;
 
 use clap::Parser;
 use ganglion_common::checkpoint;
 use ganglion_common::env::EnvSpec;
-use ganglion_common::episode::EnvTracker;
+use ganglion_common::episode::{EnvCursor, EnvTracker};
 use ganglion_common::policy::Policy;
 use ganglion_common::rollout::{EnvGroup, RolloutMut};
 use ganglion_common::run::{PipelineFile, RunSection};
 use ganglion_common::signals;
 use ganglion_common::wire::{self, RolloutHeader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -28,12 +32,17 @@ use std::process::ExitCode;
     long_about = "Actor process of a ganglion training run. `ganglion-learner train --actors N` \
 starts these itself. With `train --spawn none` it starts none and waits: run \
 `ganglion-actor --run-dir D --actor-id K` once per slot K in 0..N, in other terminals. A \
-hand-started actor for a slot whose actor died takes its place."
+hand-started actor for a slot whose actor died takes its place. On another host, \
+`ganglion-actor --connect tcp/HOST:PORT --actor-id K` joins a `train --listen tcp/ADDR:PORT`."
 )]
 struct Cli {
-    /// The run folder of a running `ganglion-learner train`.
-    #[arg(long)]
-    run_dir: PathBuf,
+    /// The run folder of a running `ganglion-learner train` on this host.
+    #[arg(long, required_unless_present = "connect", conflicts_with = "connect")]
+    run_dir: Option<PathBuf>,
+    /// Join the learner of `train --listen` at tcp/HOST:PORT over the network (retrying for
+    /// 30 s, so it may start first); it sends the run's config and cursors.
+    #[arg(long, value_name = "tcp/HOST:PORT")]
+    connect: Option<String>,
     /// This actor's slot, 0..actors; it steps global envs slot·E .. (slot+1)·E.
     #[arg(long)]
     actor_id: u32,
@@ -58,7 +67,7 @@ fn main() -> ExitCode {
 }
 
 /// How the actor ends when nothing went wrong.
-enum Exit {
+pub enum Exit {
     /// The learner said stop, or a signal came.
     Done,
     /// The learner told this actor to restart.
@@ -75,51 +84,103 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
             "the learner exited before this actor started"
         );
     }
-    let run = RunSection::read(&cli.run_dir)?;
-    let pipe = PipelineFile::read(&cli.run_dir)?;
-    anyhow::ensure!(
-        run.actors > 0 && (cli.actor_id as usize) < run.actors,
-        "--actor-id {}: this run has {} actor slots",
-        cli.actor_id,
-        run.actors
-    );
-    let kind: EnvSpec = run.env_spec().map_err(anyhow::Error::msg)?;
-    let spec = run.spec().map_err(anyhow::Error::msg)?;
-    let env = kind.make();
-    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", cli.run_dir.display()))?;
-    let incarnation = cli.incarnation.unwrap_or_else(clock_incarnation);
-    let e = run.envs_per_actor();
-    let first_env = cli.actor_id as usize * e;
-    let start = wire::env_start(incarnation, pipe.resume_from.is_some());
-    let group = match (start, &pipe.resume_from) {
-        // The first actor of a resumed start puts its envs back where the checkpoint says.
-        (wire::EnvStart::Restore, Some(ck)) => {
-            let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
-            let tracker = EnvTracker::load(&ck, run.envs, env.action_dim(), policy.obs_dim)?;
-            let cursors = &tracker.cursors[first_env..first_env + e];
-            EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+    match (&cli.connect, &cli.run_dir) {
+        (Some(at), _) => {
+            let at: wire::Endpoint = at
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("--connect {e}"))?;
+            join::run(&at, cli.actor_id)
         }
-        (wire::EnvStart::Fresh(restart), _) => {
-            EnvGroup::fresh(kind, run.seed, first_env, e, restart)
-        }
-        (wire::EnvStart::Restore, None) => anyhow::bail!("nothing to restore the envs from"),
-    };
-    let mut group = group;
-    if let Some(rec) = run.recorder(&cli.run_dir, cli.actor_id, incarnation, env.as_ref(), e)? {
-        group.set_recorder(rec);
+        (None, Some(dir)) => local(dir, cli.actor_id, cli.incarnation),
+        (None, None) => anyhow::bail!("give --run-dir D (this host) or --connect tcp/HOST:PORT"),
     }
-    let actor = Actor {
-        slot: cli.actor_id,
-        incarnation,
-        first_env,
-        n_steps: run.steps_per_env,
-        slots: run.actors,
-        run_id: pipe.run_id,
-        policy,
-        group,
-    };
-    actor.serve()
+}
+
+/// An actor of a learner on this host: the run folder says everything.
+fn local(dir: &Path, slot: u32, incarnation: Option<u32>) -> anyhow::Result<Exit> {
+    let run = RunSection::read(dir)?;
+    let pipe = PipelineFile::read(dir)?;
+    let incarnation = incarnation.unwrap_or_else(clock_incarnation);
+    let resume = pipe.resume_from.as_deref().map(Restore::Checkpoint);
+    let mut actor = Actor::new(&run, slot, incarnation, pipe.run_id, resume, Some(dir))?;
+    let mut link = wire::ActorLink::open(&actor.run_id, slot, run.actors, actor.rollout_len())?;
+    actor.serve(&mut link)
+}
+
+/// Where a resumed start's first actor finds its envs' cursors.
+pub enum Restore<'a> {
+    Checkpoint(&'a Path),
+    /// The run's cursors in global env order (sent by the learner over the link).
+    Cursors(&'a [EnvCursor]),
+}
+
+impl Actor {
+    /// The actor of `slot` as `incarnation`; `resume` if the learner start resumed; it records
+    /// into `record_dir`'s run folder if it has one and the run records.
+    pub fn new(
+        run: &RunSection,
+        slot: u32,
+        incarnation: u32,
+        run_id: String,
+        resume: Option<Restore>,
+        record_dir: Option<&Path>,
+    ) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            run.actors > 0 && (slot as usize) < run.actors,
+            "--actor-id {slot}: this run has {} actor slots",
+            run.actors
+        );
+        let kind: EnvSpec = run.env_spec().map_err(anyhow::Error::msg)?;
+        let spec = run.spec().map_err(anyhow::Error::msg)?;
+        let env = kind.make();
+        let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
+            .map_err(|e| anyhow::anyhow!("config.toml: {e}"))?;
+        let e = run.envs_per_actor();
+        let first_env = slot as usize * e;
+        let start = wire::env_start(incarnation, resume.is_some());
+        let mut group = match (start, resume) {
+            // The first actor of a resumed start puts its envs back where the checkpoint says.
+            (wire::EnvStart::Restore, Some(Restore::Checkpoint(ck))) => {
+                let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
+                let tracker = EnvTracker::load(&ck, run.envs, env.action_dim(), policy.obs_dim)?;
+                let cursors = &tracker.cursors[first_env..first_env + e];
+                EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+            }
+            (wire::EnvStart::Restore, Some(Restore::Cursors(all))) => {
+                let cursors = all.get(first_env..first_env + e).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "the learner sent {} env cursors, this run has {}",
+                        all.len(),
+                        run.envs
+                    )
+                })?;
+                EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+            }
+            (wire::EnvStart::Fresh(restart), _) => {
+                EnvGroup::fresh(kind, run.seed, first_env, e, restart)
+            }
+            (wire::EnvStart::Restore, None) => anyhow::bail!("nothing to restore the envs from"),
+        };
+        if let Some(dir) = record_dir
+            && let Some(rec) = run.recorder(dir, slot, incarnation, env.as_ref(), e)?
+        {
+            group.set_recorder(rec);
+        }
+        Ok(Actor {
+            slot,
+            incarnation,
+            first_env,
+            n_steps: run.steps_per_env,
+            run_id,
+            policy,
+            group,
+        })
+    }
+
+    /// Floats in one of this actor's rollouts.
+    pub fn rollout_len(&self) -> usize {
+        self.group.shape(self.n_steps).len()
+    }
 }
 
 impl Drop for Actor {
@@ -144,21 +205,21 @@ fn clock_incarnation() -> u32 {
     }
 }
 
-struct Actor {
+pub struct Actor {
     slot: u32,
     incarnation: u32,
     first_env: usize,
     n_steps: usize,
-    slots: usize,
     run_id: String,
     policy: Policy,
     group: EnvGroup,
 }
 
 impl Actor {
-    fn serve(mut self) -> anyhow::Result<Exit> {
+    /// Collects a rollout for every newer weights version the link brings, until the learner
+    /// says stop or restart.
+    pub fn serve(&mut self, link: &mut wire::ActorLink) -> anyhow::Result<Exit> {
         let shape = self.group.shape(self.n_steps);
-        let mut link = wire::ActorLink::open(&self.run_id, self.slot, self.slots, shape.len())?;
         let tag = link.tag();
         let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
         let mut done_version: Option<u64> = None;

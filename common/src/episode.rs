@@ -10,7 +10,7 @@ use crate::checkpoint::Checkpoint;
 use crate::rollout::{Rollout, RolloutShape};
 
 /// One env's place in its episode.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EnvCursor {
     /// How often this env's actor was respawned (0 = never); respawned envs draw fresh
     /// episode streams.

@@ -182,16 +182,20 @@ impl RunSection {
 
     /// Reads and validates the `[run]` table of `dir/config.toml`, ignoring the rest.
     pub fn read(dir: &Path) -> Result<Self, RunError> {
+        let path = dir.join("config.toml");
+        Self::parse(&read(&path)?, &path)
+    }
+
+    /// The `[run]` table of a `config.toml` text; `path` names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, RunError> {
         #[derive(Deserialize)]
         struct Only {
             run: RunSection,
         }
-        let path = dir.join("config.toml");
-        let text = read(&path)?;
-        let only: Only = toml::from_str(&text)
-            .map_err(|e| RunError::Toml(toml_error(&path.display().to_string(), &text, &e)))?;
+        let only: Only = toml::from_str(text)
+            .map_err(|e| RunError::Toml(toml_error(&path.display().to_string(), text, &e)))?;
         only.run.validate().map_err(|e| RunError::File {
-            path,
+            path: path.to_path_buf(),
             message: e.to_string(),
         })?;
         Ok(only.run)

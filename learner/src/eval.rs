@@ -30,6 +30,7 @@ pub fn run(
     seed: u64,
     record: Option<&Path>,
     as_json: bool,
+    live: &crate::live::LiveArgs,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
     let meta = checkpoint::read_meta(path)?;
@@ -66,6 +67,8 @@ pub fn run(
         )?),
         None => None,
     };
+    // The live view shows env G of every batch of BATCH episodes.
+    let live = crate::live::Live::start(live, env_spec, seed, BATCH)?;
     let mut results = Vec::with_capacity(episodes);
     let mut next = 0usize;
     let version = ck.meta.iteration;
@@ -77,6 +80,11 @@ pub fn run(
             n,
             version,
         };
+        let mut shown = live
+            .as_ref()
+            .filter(|l| l.env() < n)
+            .map(|l| (l, Vec::new()));
+        let watch = shown.as_mut().map(|(l, acts)| (l.env(), acts));
         results.extend(run_batch(
             env_spec,
             &policy,
@@ -84,7 +92,21 @@ pub fn run(
             &norm,
             batch,
             rec.as_mut(),
+            watch,
         ));
+        if let Some((l, acts)) = shown {
+            let g = next + l.env();
+            let s = derive_seed(seed, &[STREAM_EVAL, g as u64]);
+            // The checkpoint's iteration, and the mean return of the episodes so far.
+            let m = crate::live::Metrics {
+                iteration: version,
+                mean_return: Some(
+                    results.iter().map(|e| e.ret).sum::<f64>() / results.len() as f64,
+                ),
+                ..Default::default()
+            };
+            l.offer(crate::live::Live::episode(s, g as u64, acts, version), m);
+        }
         next += n;
     }
     if let Some(r) = rec.as_mut() {
@@ -109,6 +131,7 @@ fn run_batch(
     norm: &ganglion_common::norm::Normaliser,
     b: Batch,
     mut rec: Option<&mut Recorder>,
+    mut watch: Option<(usize, &mut Vec<f32>)>,
 ) -> Vec<Episode> {
     let (first, n) = (b.first, b.n);
     let kind = env_spec.kind;
@@ -133,6 +156,9 @@ fn run_batch(
             let act = &mu[j * a..(j + 1) * a];
             let pre = rec.as_deref().and_then(|r| r.capture(i, envs[i].as_ref()));
             let o = envs[i].step(act).expect("policy means are finite");
+            if let Some((_, acts)) = watch.as_mut().filter(|(g, _)| *g == i) {
+                acts.extend_from_slice(act);
+            }
             if let Some(r) = rec.as_deref_mut() {
                 r.step(i, pre, act, &o);
             }

@@ -9,6 +9,8 @@ mod cpu;
 mod describe;
 mod eval;
 mod experiment;
+mod live;
+mod net;
 mod pipeline;
 mod ppo;
 mod progress;
@@ -18,6 +20,7 @@ mod run;
 mod supervisor;
 mod train;
 mod train_args;
+mod watch;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -110,6 +113,8 @@ enum Command {
         /// End with one JSON summary line on stdout.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        net: net::NetArgs,
     },
     /// Evaluate a checkpoint with the deterministic mean action on fresh seeds.
     Eval {
@@ -128,6 +133,8 @@ enum Command {
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        live: live::LiveArgs,
     },
     /// Print a robot's joint graph, observation layout and action bounds, and with --policy
     /// the policy's exact parameter counts.
@@ -297,6 +304,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         rotate_mib,
         config,
         json,
+        net,
     } = c
     else {
         anyhow::bail!("not the train command");
@@ -319,6 +327,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         rotate_mib: flag(m, "rotate_mib", rotate_mib),
         config,
         json,
+        net,
     })
 }
 
@@ -340,7 +349,8 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             seed,
             record,
             json,
-        } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json),
+            live,
+        } => eval::run(&checkpoint, episodes, seed, record.as_deref(), json, &live),
         Command::Describe {
             env,
             obs,

@@ -5,6 +5,7 @@
 //! sample that fails is dropped, counted and logged, and never enters a batch.
 
 use crate::supervisor::{self, Event, Launch, Supervisor};
+use crate::watch::{SlotView, Watch};
 use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::Normaliser;
 use ganglion_common::rollout::{Rollout, RolloutShape};
@@ -36,11 +37,15 @@ pub struct PipelineArgs {
     pub envs_per_actor: usize,
     pub spawn: bool,
     pub first_incarnation: u32,
+    /// `--listen`: where remote actors join, and what they learn.
+    pub listen: Option<wire::Listen>,
 }
 
 pub struct Pipeline {
     // The supervisor (in `book`) stops its actors before the link's heartbeat ends.
     book: Book,
+    /// Remote actors' status beats (with `--listen`).
+    watch: Option<Watch>,
     link: LearnerLink,
 }
 
@@ -89,7 +94,13 @@ impl Pipeline {
             );
         }
         let run = &a.run_id;
-        let link = LearnerLink::open(run, a.slots, WeightsHeader::payload_len(n_params, obs_dim))?;
+        let watch = a.listen.as_ref().map(|l| Watch::new(l.join.clone()));
+        let link = LearnerLink::open(
+            run,
+            a.slots,
+            WeightsHeader::payload_len(n_params, obs_dim),
+            a.listen,
+        )?;
         let supervisor = Supervisor::start(Launch {
             bin: if a.spawn {
                 supervisor::actor_bin()?
@@ -116,6 +127,7 @@ impl Pipeline {
                 dropped: 0,
                 respawns: 0,
             },
+            watch,
             link,
         })
     }
@@ -146,7 +158,7 @@ impl Pipeline {
         tracker: &EnvTracker,
         log: &mut dyn FnMut(&str),
     ) -> Result<Batch, Halt> {
-        let (link, book) = (&self.link, &mut self.book);
+        let (link, book, watch) = (&self.link, &mut self.book, &mut self.watch);
         link.publish_weights(version, params, norm)
             .map_err(anyhow::Error::from)?;
         let mut round = Round {
@@ -159,6 +171,7 @@ impl Pipeline {
             },
         };
         let mut waited = std::time::Instant::now();
+        let mut republished = waited;
         while round.got.iter().any(|g| !g) {
             if waited.elapsed() > std::time::Duration::from_secs(10) {
                 let missing: Vec<usize> = (0..book.slots).filter(|k| !round.got[*k]).collect();
@@ -167,11 +180,20 @@ impl Pipeline {
                 ));
                 waited = std::time::Instant::now();
             }
-            link.wait(wire::TICK).map_err(anyhow::Error::from)?;
+            let want = link.wait(wire::TICK).map_err(anyhow::Error::from)?;
+            if want && republished.elapsed() > wire::TICK {
+                // A remote actor joined or lost the weights on the way: send them again.
+                link.publish_weights(version, params, norm)
+                    .map_err(anyhow::Error::from)?;
+                republished = std::time::Instant::now();
+            }
             if signals::stop_requested() {
                 return Err(Halt::Interrupted);
             }
             book.supervision(log)?;
+            if let Some(w) = watch.as_mut() {
+                book.watch(w, link, &round, log)?;
+            }
             link.receive_rollouts(|h, payload| {
                 book.take(link, &mut round, h, payload, tracker, log);
             })
@@ -327,6 +349,30 @@ impl Book {
             self.used[slot] = incarnation;
             self.taken[slot] = 1;
         }
+    }
+
+    /// Remote actors: liveness from their beats, and lost rollouts asked for again.
+    fn watch(
+        &mut self,
+        w: &mut Watch,
+        link: &LearnerLink,
+        round: &Round,
+        log: &mut dyn FnMut(&str),
+    ) -> anyhow::Result<()> {
+        for (k, live) in w.look(link, log)?.live {
+            self.live[k] = live;
+        }
+        let views: Vec<SlotView> = (0..self.slots)
+            .map(|k| SlotView {
+                got: round.got[k],
+                used: self.used[k],
+                taken: self.taken[k],
+            })
+            .collect();
+        for k in w.chase(link, round.version, &views, log) {
+            link.tell_restart(k);
+        }
+        Ok(())
     }
 
     fn supervision(&mut self, log: &mut dyn FnMut(&str)) -> anyhow::Result<()> {

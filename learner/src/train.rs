@@ -130,6 +130,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?;
         Collector::InProcess(groups)
     } else {
+        let resumed = s.resumed_from.is_some();
+        let listen = crate::net::listen(&args.net, || wire::JoinInfo {
+            run_id: run_id.clone(),
+            config: s.config_text.clone(),
+            start: s.start,
+            resumed,
+            incarnations: vec![first_incarnation; r.actors],
+            cursors: if resumed {
+                s.tracker.cursors.clone()
+            } else {
+                Vec::new()
+            },
+        })?;
         let p = Pipeline::start(
             PipelineArgs {
                 run_dir: s.dir.clone(),
@@ -138,11 +151,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 envs_per_actor: r.envs_per_actor(),
                 spawn: args.spawn,
                 first_incarnation,
+                listen,
             },
             s.policy.num_params(),
             s.policy.obs_dim,
         )?;
-        if !args.spawn {
+        if let Some(at) = &args.net.listen {
+            eprintln!(
+                "listening on {at}: actors on other hosts join with `ganglion-actor --connect {at} --actor-id K`, K in 0..{}",
+                r.actors
+            );
+        } else if !args.spawn {
             eprintln!(
                 "waiting for {} actors: run `ganglion-actor --run-dir {} --actor-id K` for K in 0..{}",
                 r.actors,
@@ -152,7 +171,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         Collector::Actors(Box::new(p))
     };
-    let result = train_loop(&mut s, &mut collector, args.json);
+    let live = crate::live::Live::start(&args.net.live, s.kind, r.seed, r.envs)?;
+    let result = train_loop(&mut s, &mut collector, args.json, live.as_ref());
+    drop(live);
     let recorded = match &mut collector {
         Collector::Actors(p) => {
             p.shutdown();
@@ -165,7 +186,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     recorded.context("recording")
 }
 
-fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::Result<()> {
+fn train_loop(
+    s: &mut Setup,
+    collector: &mut Collector,
+    json: bool,
+    live: Option<&crate::live::Live>,
+) -> anyhow::Result<()> {
     let r = s.run_file.run.clone();
     let iterations = s.cfg.iterations_for(r.steps, r.envs);
     let env = s.kind.make();
@@ -224,6 +250,7 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
                 stats.skipped
             ));
         }
+        let view = live.map(|l| (l, l.frame(&s.tracker, &batch.rollout, it)));
         let episodes = s.tracker.track(&batch.rollout);
         let (mean_ret, mean_len) = mean_episode(&episodes);
         if !episodes.is_empty() {
@@ -252,6 +279,9 @@ fn train_loop(s: &mut Setup, collector: &mut Collector, json: bool) -> anyhow::R
             update_s: round_to(times[1], 1e4),
         };
         metrics.write(&row)?;
+        if let Some((l, frame)) = view {
+            l.offer(frame, crate::live::Metrics::of(&row));
+        }
         if it.is_multiple_of(s.cfg.checkpoint_every as u64) || it == iterations {
             last_ckpt = save(s)?;
         }

@@ -50,6 +50,8 @@ pub struct TrainArgs {
     pub rotate_mib: Flag<u64>,
     pub config: Option<PathBuf>,
     pub json: bool,
+    /// The live view and the remote actors' endpoint (not part of the run's config).
+    pub net: crate::net::NetArgs,
 }
 
 impl TrainArgs {
@@ -182,6 +184,7 @@ mod tests {
             rotate_mib: flag(256, false),
             config: None,
             json: false,
+            net: Default::default(),
         }
     }
 

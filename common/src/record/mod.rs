@@ -18,7 +18,7 @@ mod damage;
 mod layout;
 mod parse;
 mod read;
-mod scene;
+pub mod scene;
 mod step;
 mod writer;
 

@@ -1,9 +1,10 @@
 //! An actor's end of the wire: its ports on the run's services, the WaitSet it waits in, the
 //! learner's liveness, and the loan and send of its rollouts.
 
+use super::join::{StatusBeat, StatusCell};
 use super::{
-    BACKPRESSURE_TIMEOUT, EV_ROLLOUT, EV_STOP, Ipc, LEARNER_SILENCE, RolloutHeader, TICK,
-    WeightsHeader, WireError, ev_restart, iox,
+    BACKPRESSURE_TIMEOUT, EV_ROLLOUT, EV_STOP, EV_WANT_WEIGHTS, Ipc, JOIN_TIMEOUT, LEARNER_SILENCE,
+    Limits, RolloutHeader, TICK, WeightsHeader, WireError, ev_resend, ev_restart, iox,
 };
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
@@ -13,6 +14,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
 use std::time::Instant;
 
 /// What the learner said since the last [`ActorLink::wait`].
@@ -60,14 +64,80 @@ pub struct ActorLink {
     restart_id: EventId,
     rollout_len: usize,
     last_heard: Instant,
+    heard_once: bool,
+    remote: Option<Remote>,
     _node: Node<Ipc>,
 }
+
+/// An actor on another host: its status beat, its last rollout (sent again when it is lost),
+/// and when it last asked for weights.
+struct Remote {
+    cell: Arc<StatusCell>,
+    _beat: StatusBeat,
+    last: Option<(RolloutHeader, Vec<f32>)>,
+    resend_id: EventId,
+    /// The newest version this actor sent a rollout of.
+    done: Option<u64>,
+    waiting_since: Instant,
+    asked: Instant,
+}
+
+/// A remote actor waiting this long for newer weights asks for them again.
+const ASK_AFTER: Duration = Duration::from_millis(500);
 
 impl ActorLink {
     /// Opens the services of run `run` (with `slots` actor slots) as the actor of `slot`,
     /// whose rollouts are `rollout_len` floats.
     pub fn open(run: &str, slot: u32, slots: usize, rollout_len: usize) -> Result<Self, WireError> {
-        let node = super::node(&format!("ganglion-actor-{run}-{slot}"))?;
+        Self::open_with(run, slot, Limits::from(slots), rollout_len)
+    }
+
+    /// As [`ActorLink::open`] for an actor that reached the run over the link, as
+    /// `incarnation`: the services admit the links' ports, and a thread beats its status.
+    pub fn open_remote(
+        run: &str,
+        slot: u32,
+        slots: usize,
+        rollout_len: usize,
+        incarnation: u32,
+    ) -> Result<Self, WireError> {
+        let limits = Limits::linked(slots);
+        let mut link = Self::open_with(run, slot, limits, rollout_len)?;
+        let cell = Arc::new(StatusCell::default());
+        cell.incarnation.store(incarnation, Ordering::SeqCst);
+        let beat = StatusBeat::start(run, slot, limits, cell.clone())?;
+        link.remote = Some(Remote {
+            cell,
+            _beat: beat,
+            last: None,
+            resend_id: ev_resend(slot as usize, slots),
+            done: None,
+            waiting_since: Instant::now(),
+            asked: Instant::now() - ASK_AFTER,
+        });
+        Ok(link)
+    }
+
+    /// A remote actor starts over as `incarnation` (told to restart): nothing sent yet.
+    pub fn restarted(&mut self, incarnation: u32) {
+        if let Some(r) = &mut self.remote {
+            r.cell.incarnation.store(incarnation, Ordering::SeqCst);
+            r.cell.sent.store(0, Ordering::SeqCst);
+            r.last = None;
+            r.done = None;
+        }
+    }
+
+    fn open_with(
+        run: &str,
+        slot: u32,
+        slots: Limits,
+        rollout_len: usize,
+    ) -> Result<Self, WireError> {
+        let node = super::node(&format!(
+            "ganglion-actor-{run}-{slot}-{}",
+            std::process::id()
+        ))?;
         let weights = super::weights(&node, run, slots)?
             .subscriber_builder()
             .create()
@@ -106,6 +176,8 @@ impl ActorLink {
             restart_id: ev_restart(slot as usize),
             rollout_len,
             last_heard: Instant::now(),
+            heard_once: false,
+            remote: None,
             _node: node,
         })
     }
@@ -122,13 +194,15 @@ impl ActorLink {
             .waitset
             .attach_notification(&self.listener)
             .map_err(iox("waitset"))?;
-        let (mut stop, mut restart, mut heard) = (false, false, false);
+        let (mut stop, mut restart, mut heard, mut resend) = (false, false, false, false);
+        let resend_id = self.remote.as_ref().map(|r| r.resend_id);
         let _ = self.waitset.wait_and_process_once_with_timeout(
             |_| {
                 let _ = self.listener.try_wait(|ev| {
                     heard = true;
                     stop |= ev.id == EV_STOP;
                     restart |= ev.id == self.restart_id;
+                    resend |= Some(ev.id) == resend_id;
                 });
                 CallbackProgression::Continue
             },
@@ -137,7 +211,12 @@ impl ActorLink {
         drop(guard);
         if heard {
             self.last_heard = Instant::now();
+            self.heard_once = true;
         }
+        if resend {
+            self.resend()?;
+        }
+        self.ask_for_weights();
         if restart {
             return Ok(Heard::Restart);
         }
@@ -145,21 +224,61 @@ impl ActorLink {
             return Ok(Heard::Stop);
         }
         let silent = self.last_heard.elapsed();
-        if silent > LEARNER_SILENCE
-            && (!super::node_alive(&self.learner)? || silent > 3 * LEARNER_SILENCE)
-        {
+        // Over the link, the first beat comes once the link has found the learner's services.
+        let limit = if self.remote.is_some() && !self.heard_once {
+            JOIN_TIMEOUT
+        } else {
+            LEARNER_SILENCE
+        };
+        if silent > limit && (!super::node_alive(&self.learner)? || silent > 3 * LEARNER_SILENCE) {
             return Err(WireError::LearnerGone(silent.as_secs_f64()));
         }
         Ok(Heard::Nothing)
     }
 
     /// The newest weights received, if any arrived since the last call.
-    pub fn newest_weights(&self) -> Result<Option<Weights>, WireError> {
+    pub fn newest_weights(&mut self) -> Result<Option<Weights>, WireError> {
         let mut newest = None;
         while let Some(s) = self.weights.receive().map_err(iox("weights receive"))? {
             newest = Some(s);
         }
+        if let (Some(r), Some(s)) = (&mut self.remote, &newest)
+            && r.done.is_none_or(|d| s.user_header().version > d)
+        {
+            r.waiting_since = Instant::now();
+        }
         Ok(newest.map(Weights))
+    }
+
+    /// A remote actor that has waited [`ASK_AFTER`] for newer weights asks for them again.
+    fn ask_for_weights(&mut self) {
+        if let Some(r) = &mut self.remote
+            && r.waiting_since.elapsed() > ASK_AFTER
+            && r.asked.elapsed() > ASK_AFTER
+        {
+            let _ = self.notifier.notify_with_custom_event_id(EV_WANT_WEIGHTS);
+            r.asked = Instant::now();
+        }
+    }
+
+    /// Sends the last rollout again (the learner says it never arrived).
+    fn resend(&mut self) -> Result<(), WireError> {
+        let Some((h, payload)) = self.remote.as_ref().and_then(|r| r.last.as_ref()) else {
+            return Ok(());
+        };
+        let mut s = self
+            .rollouts
+            .loan_slice(payload.len())
+            .map_err(iox("rollout loan"))?;
+        s.payload_mut().copy_from_slice(payload);
+        *s.user_header_mut() = *h;
+        eprintln!(
+            "ganglion-actor {}: the learner asked again for rollout {} (incarnation {}, version {}): sent again",
+            h.actor, h.seq, h.incarnation, h.version
+        );
+        s.send().map_err(iox("rollout send"))?;
+        let _ = self.notifier.notify_with_custom_event_id(EV_ROLLOUT);
+        Ok(())
     }
 
     /// Loans a rollout sample of this actor's rollout length.
@@ -174,12 +293,21 @@ impl ActorLink {
     /// Sends a filled rollout with its header and wakes the learner. Returns how many
     /// learners it reached (0: none, or a full learner buffer for [`BACKPRESSURE_TIMEOUT`]).
     pub fn send_rollout(
-        &self,
+        &mut self,
         mut loan: RolloutLoan,
         header: RolloutHeader,
     ) -> Result<usize, WireError> {
         *loan.0.user_header_mut() = header;
+        if let Some(r) = &mut self.remote {
+            r.last = Some((header, loan.0.payload().to_vec()));
+        }
         let reached = loan.0.send().map_err(iox("rollout send"))?;
+        if let Some(r) = &mut self.remote {
+            r.done = Some(header.version);
+            r.waiting_since = Instant::now();
+            r.cell.version.store(header.version, Ordering::SeqCst);
+            r.cell.sent.store(header.seq + 1, Ordering::SeqCst);
+        }
         let _ = self.notifier.notify_with_custom_event_id(EV_ROLLOUT);
         Ok(reached)
     }

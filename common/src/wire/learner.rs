@@ -2,8 +2,9 @@
 //! and the heartbeat thread that keeps its actors alive while it trains.
 
 use super::{
-    EV_HEARTBEAT, EV_STOP, EV_WEIGHTS, Ipc, RolloutHeader, TICK, WeightsHeader, WireError,
-    ev_restart, iox,
+    ActorStatus, Announcement, Bridge, EV_HEARTBEAT, EV_STOP, EV_WANT_WEIGHTS, EV_WEIGHTS,
+    Endpoint, Ipc, JoinInfo, Limits, RolloutHeader, Side, TICK, WeightsHeader, WireError,
+    ev_resend, ev_restart, iox,
 };
 use crate::norm::Normaliser;
 use iceoryx2::port::listener::Listener;
@@ -20,6 +21,9 @@ use std::time::Duration;
 /// The learner's ports of one run. Built before any actor starts, so the services carry the
 /// learner's QoS; the ports are dropped before their node.
 pub struct LearnerLink {
+    /// The link to other hosts (`--listen`), and what it announces to joining actors.
+    remote: Option<(Bridge, Announcement, Subscriber<Ipc, ActorStatus, ()>)>,
+    slots: usize,
     weights: Publisher<Ipc, [f32], WeightsHeader>,
     rollouts: Subscriber<Ipc, [f32], RolloutHeader>,
     wake: Listener<Ipc>,
@@ -31,31 +35,56 @@ pub struct LearnerLink {
 }
 
 impl LearnerLink {
-    /// Opens the services of run `run` for `slots` actors and starts the heartbeat.
-    /// `n_weights` is the weights payload length in floats.
-    pub fn open(run: &str, slots: usize, n_weights: usize) -> Result<Self, WireError> {
+    /// Opens the services of run `run` for `slots` actors and starts the heartbeat; with
+    /// `listen`, also the link that lets actors on other hosts join. `n_weights` is the
+    /// weights payload length in floats.
+    pub fn open(
+        run: &str,
+        slots: usize,
+        n_weights: usize,
+        listen: Option<Listen>,
+    ) -> Result<Self, WireError> {
+        let limits = match listen {
+            Some(_) => Limits::linked(slots),
+            None => Limits::from(slots),
+        };
         let node = super::node(&super::learner_node_name(run))?;
-        let weights = super::weights(&node, run, slots)?
+        let weights = super::weights(&node, run, limits)?
             .publisher_builder()
             .initial_max_slice_len(n_weights)
             .max_loaned_samples(1)
             .create()
             .map_err(iox("weights publisher"))?;
-        let rollouts = super::rollouts(&node, run, slots)?
+        let rollouts = super::rollouts(&node, run, limits)?
             .subscriber_builder()
             .create()
             .map_err(iox("rollout subscriber"))?;
-        let wake = super::to_learner(&node, run, slots)?
+        let wake = super::to_learner(&node, run, limits)?
             .listener_builder()
             .create()
             .map_err(iox("event listener"))?;
-        let notifier = super::to_actors(&node, run, slots)?
+        let notifier = super::to_actors(&node, run, limits)?
             .notifier_builder()
             .create()
             .map_err(iox("event notifier"))?;
         let waitset = super::waitset()?;
-        let heartbeat = Heartbeat::start(run, slots)?;
+        let heartbeat = Heartbeat::start(run, limits)?;
+        let remote = match listen {
+            None => None,
+            Some(l) => {
+                let status = super::join::status(&node, run, limits)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(iox("status subscriber"))?;
+                let announcement = Announcement::new(&l.join);
+                let extra = announcement.extra(run);
+                let bridge = Bridge::start(&l.endpoint, Side::Listen, Some(run), Some(extra))?;
+                Some((bridge, announcement, status))
+            }
+        };
         Ok(LearnerLink {
+            remote,
+            slots,
             weights,
             rollouts,
             wake,
@@ -65,6 +94,38 @@ impl LearnerLink {
             tag: super::run_tag(run),
             _node: node,
         })
+    }
+
+    /// Whether actors on other hosts may join.
+    pub fn is_remote(&self) -> bool {
+        self.remote.is_some()
+    }
+
+    /// Hands every status beat of a remote actor received so far to `each`.
+    pub fn receive_statuses(&self, mut each: impl FnMut(&ActorStatus)) -> Result<(), WireError> {
+        let Some((_, _, status)) = &self.remote else {
+            return Ok(());
+        };
+        while let Some(s) = status.receive().map_err(iox("status receive"))? {
+            if s.payload().run_tag == self.tag {
+                each(s.payload());
+            }
+        }
+        Ok(())
+    }
+
+    /// Asks the remote actor of `slot` to send its last rollout again.
+    pub fn request_resend(&self, slot: usize) {
+        let _ = self
+            .notifier
+            .notify_with_custom_event_id(ev_resend(slot, self.slots));
+    }
+
+    /// What joining actors learn from now on.
+    pub fn announce(&self, join: &JoinInfo) {
+        if let Some((_, a, _)) = &self.remote {
+            a.update(join);
+        }
     }
 
     /// The run tag every header of this run carries.
@@ -86,8 +147,9 @@ impl LearnerLink {
     }
 
     /// Waits up to `timeout` for an actor's event, then hands the current weights to
-    /// subscribers that connected since the last publish (late and respawned actors).
-    pub fn wait(&self, timeout: Duration) -> Result<(), WireError> {
+    /// subscribers that connected since the last publish (late and respawned actors). True if
+    /// an actor asked for the current weights again ([`EV_WANT_WEIGHTS`]).
+    pub fn wait(&self, timeout: Duration) -> Result<bool, WireError> {
         let _guard = self
             .waitset
             .attach_notification(&self.wake)
@@ -95,9 +157,10 @@ impl LearnerLink {
         let _ = self
             .waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
-        let _ = self.wake.try_wait(|_| {});
+        let mut want = false;
+        let _ = self.wake.try_wait(|ev| want |= ev.id == EV_WANT_WEIGHTS);
         let _ = self.weights.update_connections();
-        Ok(())
+        Ok(want)
     }
 
     /// Hands every rollout received so far, header and payload, to `each`.
@@ -120,6 +183,23 @@ impl LearnerLink {
     pub fn control(&self) -> ActorControl {
         ActorControl(self.heartbeat.shared.clone())
     }
+}
+
+impl Drop for LearnerLink {
+    /// Remote actors hear the stop only through the link: keep it up a few beats after the
+    /// stop began, before the link thread ends.
+    fn drop(&mut self) {
+        if self.remote.is_some() {
+            self.heartbeat.shared.stopping.store(true, Ordering::SeqCst);
+            std::thread::sleep(3 * TICK);
+        }
+    }
+}
+
+/// What `--listen` needs: where to listen, and what joining actors learn.
+pub struct Listen {
+    pub endpoint: Endpoint,
+    pub join: JoinInfo,
 }
 
 /// Stops the actors of a run from any thread: the heartbeat thread sends the stop event in
@@ -151,7 +231,7 @@ struct Heartbeat {
 }
 
 impl Heartbeat {
-    fn start(run: &str, slots: usize) -> Result<Self, WireError> {
+    fn start(run: &str, limits: Limits) -> Result<Self, WireError> {
         let shared = Arc::new(Shared {
             stopping: AtomicBool::new(false),
             quit: AtomicBool::new(false),
@@ -160,7 +240,7 @@ impl Heartbeat {
         let (run, flags) = (run.to_string(), shared.clone());
         let thread = std::thread::Builder::new()
             .name("heartbeat".into())
-            .spawn(move || beat(&run, slots, &flags, ready_tx))
+            .spawn(move || beat(&run, limits, &flags, ready_tx))
             .map_err(|e| WireError::Iox {
                 what: "heartbeat thread".into(),
                 detail: e.to_string(),
@@ -194,13 +274,13 @@ impl Drop for Heartbeat {
 
 fn beat(
     run: &str,
-    slots: usize,
+    limits: Limits,
     flags: &Shared,
     ready: std::sync::mpsc::Sender<Result<(), WireError>>,
 ) {
     let setup = || -> Result<_, WireError> {
         let node = super::node(&format!("ganglion-heartbeat-{run}"))?;
-        let notifier = super::to_actors(&node, run, slots)?
+        let notifier = super::to_actors(&node, run, limits)?
             .notifier_builder()
             .create()
             .map_err(iox("heartbeat notifier"))?;

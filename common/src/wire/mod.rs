@@ -15,11 +15,15 @@
 
 mod actor;
 mod header;
+mod join;
 mod learner;
+mod remote;
 
 pub use actor::{ActorLink, Heard, RolloutLoan, Weights};
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
-pub use learner::{ActorControl, LearnerLink, STOP_REPEAT};
+pub use join::{ACTOR_SILENCE, ActorStatus, Announcement, JoinInfo, JoinListener};
+pub use learner::{ActorControl, LearnerLink, Listen, STOP_REPEAT};
+pub use remote::{Bridge, Endpoint, Extra, JOIN, JOIN_TIMEOUT, Limits, Side};
 
 /// Loans a weights sample, writes `params` and `norm` into it and sends it.
 pub fn send_weights(
@@ -89,6 +93,16 @@ pub fn ev_restart(slot: usize) -> EventId {
     EventId::new(EV_RESTART_BASE + slot)
 }
 
+/// The event that asks the remote actor of `slot` (of `slots`) to send its last rollout again:
+/// its status says it sent it, and it never arrived.
+pub fn ev_resend(slot: usize, slots: usize) -> EventId {
+    EventId::new(EV_RESTART_BASE + slots + slot)
+}
+
+/// An actor asks for the current weights again (raised by a remote actor that waits for
+/// weights: the link forwards a sample once, to whoever is connected then).
+pub const EV_WANT_WEIGHTS: EventId = EventId::new(6);
+
 /// Exit code of an actor that the learner told to restart; not counted as a crash.
 pub const RESTART_EXIT_CODE: u8 = 75;
 
@@ -125,7 +139,20 @@ fn iox<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> WireError + '_ {
 /// `ganglion_`), so tests and parallel users get their own domain.
 pub fn config() -> Result<Config, WireError> {
     let prefix = std::env::var("GANGLION_IOX_PREFIX").unwrap_or_else(|_| "ganglion_".into());
-    config_with_prefix(&prefix)
+    match OWN_DOMAIN.get() {
+        Some(own) => config_with_prefix(&format!("{prefix}{own}")),
+        None => config_with_prefix(&prefix),
+    }
+}
+
+static OWN_DOMAIN: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Puts this process in an iceoryx2 domain of its own: the prefix with `suffix` appended. A
+/// remote actor does so, so that its link is the only one in its domain: two links in one
+/// domain would each forward the other's samples, and the learner would get every rollout
+/// twice. Call before any node exists.
+pub fn use_own_domain(suffix: &str) {
+    let _ = OWN_DOMAIN.set(suffix.to_string());
 }
 
 /// The iceoryx2 config with file prefix `prefix`.
@@ -173,13 +200,18 @@ fn ports(slots: usize) -> usize {
     2 * slots + 2
 }
 
-pub fn weights(node: &Node<Ipc>, run: &str, slots: usize) -> Result<WeightsService, WireError> {
+pub fn weights(
+    node: &Node<Ipc>,
+    run: &str,
+    limits: impl Into<Limits>,
+) -> Result<WeightsService, WireError> {
+    let Limits { slots, links } = limits.into();
     node.service_builder(&name(run, "weights")?)
         .publish_subscribe::<[f32]>()
         .user_header::<WeightsHeader>()
-        .max_publishers(1)
-        .max_subscribers(ports(slots))
-        .max_nodes(ports(slots) + 2)
+        .max_publishers(1 + links)
+        .max_subscribers(ports(slots) + links)
+        .max_nodes(ports(slots) + 2 + links)
         .history_size(1)
         .subscriber_max_buffer_size(1)
         // Two: an actor draining to the newest sample holds one while it receives the next.
@@ -189,13 +221,18 @@ pub fn weights(node: &Node<Ipc>, run: &str, slots: usize) -> Result<WeightsServi
         .map_err(iox("weights service"))
 }
 
-pub fn rollouts(node: &Node<Ipc>, run: &str, slots: usize) -> Result<RolloutService, WireError> {
+pub fn rollouts(
+    node: &Node<Ipc>,
+    run: &str,
+    limits: impl Into<Limits>,
+) -> Result<RolloutService, WireError> {
+    let Limits { slots, links } = limits.into();
     node.service_builder(&name(run, "rollouts")?)
         .publish_subscribe::<[f32]>()
         .user_header::<RolloutHeader>()
-        .max_publishers(ports(slots) + 1)
-        .max_subscribers(1)
-        .max_nodes(ports(slots) + 3)
+        .max_publishers(ports(slots) + 1 + links)
+        .max_subscribers(1 + links)
+        .max_nodes(ports(slots) + 3 + links)
         .history_size(0)
         .subscriber_max_buffer_size(ports(slots))
         .subscriber_max_borrowed_samples(ports(slots))
@@ -208,25 +245,34 @@ fn events(
     node: &Node<Ipc>,
     run: &str,
     what: &str,
-    slots: usize,
+    limits: Limits,
 ) -> Result<EventService, WireError> {
+    let Limits { slots, links } = limits;
     node.service_builder(&name(run, what)?)
         .event()
-        .max_notifiers(ports(slots) + 1)
-        .max_listeners(ports(slots) + 1)
-        .max_nodes(ports(slots) + 3)
-        .event_id_max_value(EV_RESTART_BASE + slots)
+        .max_notifiers(ports(slots) + 1 + links)
+        .max_listeners(ports(slots) + 1 + links)
+        .max_nodes(ports(slots) + 3 + links)
+        .event_id_max_value(EV_RESTART_BASE + 2 * slots)
         .notifier_dead_event(EV_ACTOR_DEAD)
         .open_or_create()
         .map_err(iox(what))
 }
 
-pub fn to_actors(node: &Node<Ipc>, run: &str, slots: usize) -> Result<EventService, WireError> {
-    events(node, run, "to-actors", slots)
+pub fn to_actors(
+    node: &Node<Ipc>,
+    run: &str,
+    limits: impl Into<Limits>,
+) -> Result<EventService, WireError> {
+    events(node, run, "to-actors", limits.into())
 }
 
-pub fn to_learner(node: &Node<Ipc>, run: &str, slots: usize) -> Result<EventService, WireError> {
-    events(node, run, "to-learner", slots)
+pub fn to_learner(
+    node: &Node<Ipc>,
+    run: &str,
+    limits: impl Into<Limits>,
+) -> Result<EventService, WireError> {
+    events(node, run, "to-learner", limits.into())
 }
 
 /// Removes what dead ganglion nodes (of any run, under our prefix) left in shared memory.

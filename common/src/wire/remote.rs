@@ -1,0 +1,410 @@
+//! Actors on other hosts: iceoryx2's link over Zenoh (`iceoryx2-link`, its tunnel backend and
+//! the Zenoh carrier), run in a thread of each process.
+//!
+//! Each side creates its services with our QoS first and only then lets the link see them, so
+//! the link opens ours instead of mirroring the other side's with default settings; the link's
+//! own ports (a publisher and a subscriber, or a notifier and a listener, per service and link)
+//! are counted in the services' limits ([`Limits::linked`]). The link's filter admits only the
+//! run's services and [`JOIN`]. The learner listens on a TCP endpoint and each actor connects
+//! to it; Zenoh's multicast scouting is off, so nothing else on the network joins a run.
+
+use super::{WireError, iox};
+use iceoryx2::service::service_name::ServiceName;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_backend::service_description::ServiceDescriptor;
+use iceoryx2_link_backend::{Reactive, WakeHandle};
+use iceoryx2_link_carrier::{Announcement, Carrier, Channel, Frame, Offer};
+use iceoryx2_link_tunnel::Tunnel;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// The service a learner announces its run on to actors that join over the link.
+pub const JOIN: &str = "ganglion/join";
+/// How long a joining actor waits for a learner.
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often the link looks for new and gone services.
+const DISCOVER_EVERY: Duration = Duration::from_millis(100);
+/// The longest the link thread sleeps before it moves local samples on.
+const PROPAGATE_EVERY: Duration = Duration::from_millis(2);
+
+/// `tcp/HOST:PORT`, checked.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Endpoint(String);
+
+impl std::str::FromStr for Endpoint {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = |why: &str| format!("`{s}` is not tcp/HOST:PORT: {why}");
+        let rest = s
+            .strip_prefix("tcp/")
+            .ok_or_else(|| bad("it must start with tcp/"))?;
+        let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad("no :PORT"))?;
+        if host.is_empty() {
+            return Err(bad("no HOST"));
+        }
+        match port.parse::<u16>() {
+            Ok(p) if p > 0 => Ok(Endpoint(s.to_string())),
+            _ => Err(bad("PORT must be 1-65535")),
+        }
+    }
+}
+
+impl std::fmt::Display for Endpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Which end of the TCP connection this process is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// The learner: listens.
+    Listen,
+    /// An actor: connects, and Zenoh retries until the learner listens.
+    Connect,
+}
+
+/// How many ports of each kind a run's services must admit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    pub slots: usize,
+    /// Links that may hold ports on the services of one host: one per actor process on the
+    /// actors' hosts, plus the learner's.
+    pub links: usize,
+}
+
+impl Limits {
+    /// Services reached over the link: room for a link per actor and the learner's.
+    pub fn linked(slots: usize) -> Self {
+        Limits {
+            slots,
+            links: slots + 1,
+        }
+    }
+}
+
+impl From<usize> for Limits {
+    fn from(slots: usize) -> Self {
+        Limits { slots, links: 0 }
+    }
+}
+
+fn zenoh_config(endpoint: &Endpoint, side: Side) -> Result<zenoh::Config, WireError> {
+    let bad = |e: Box<dyn std::error::Error + Send + Sync>| WireError::Link {
+        what: format!("zenoh config for {endpoint}"),
+        detail: e.to_string(),
+    };
+    let mut c = zenoh::Config::default();
+    let list = format!("[\"{endpoint}\"]");
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .map_err(bad)?;
+    // Actors reach the learner alone (gossip would connect them to each other).
+    c.insert_json5("scouting/gossip/enabled", "false")
+        .map_err(bad)?;
+    match side {
+        Side::Listen => {
+            c.insert_json5("mode", "\"peer\"").map_err(bad)?;
+            c.insert_json5("listen/endpoints", &list).map_err(bad)?;
+            c.insert_json5("connect/endpoints", "[]").map_err(bad)?;
+        }
+        Side::Connect => {
+            c.insert_json5("mode", "\"peer\"").map_err(bad)?;
+            c.insert_json5("listen/endpoints", "[]").map_err(bad)?;
+            c.insert_json5("connect/endpoints", &list).map_err(bad)?;
+            // Zenoh retries in the background; the actor's wait for the join bounds it.
+            c.insert_json5("connect/timeout_ms", "-1").map_err(bad)?;
+            c.insert_json5("connect/exit_on_failure", "false")
+                .map_err(bad)?;
+        }
+    }
+    Ok(c)
+}
+
+/// Which services the link carries: [`JOIN`], and the run's once it is known.
+#[derive(Clone, Default)]
+pub struct Scope(Arc<Mutex<Option<String>>>);
+
+impl Scope {
+    fn admits(&self, name: &ServiceName) -> bool {
+        let n = name.as_str();
+        if n == JOIN {
+            return true;
+        }
+        let Ok(run) = self.0.lock() else { return false };
+        let Some(run) = run.as_deref() else {
+            return false;
+        };
+        n.strip_prefix("ganglion/")
+            .and_then(|x| x.strip_prefix(run))
+            .is_some_and(|x| x.starts_with('/'))
+    }
+}
+
+/// Work the link thread does besides the link, set up inside the thread (ports are not `Send`)
+/// and called on every wake-up.
+pub type Extra = Box<dyn FnOnce() -> Result<Box<dyn FnMut()>, WireError> + Send>;
+
+/// The link thread of one process.
+pub struct Bridge {
+    scope: Scope,
+    /// Held by the link thread while it discovers, so services are created and admitted as one.
+    gate: Arc<Mutex<()>>,
+    quit: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Bridge {
+    /// Opens a Zenoh session at `endpoint` and starts linking the services `run` (if known yet)
+    /// and [`JOIN`]. `extra` runs in the thread too.
+    pub fn start(
+        endpoint: &Endpoint,
+        side: Side,
+        run: Option<&str>,
+        extra: Option<Extra>,
+    ) -> Result<Self, WireError> {
+        let scope = Scope(Arc::new(Mutex::new(run.map(str::to_string))));
+        let gate = Arc::new(Mutex::new(()));
+        let quit = Arc::new(AtomicBool::new(false));
+        let zcfg = zenoh_config(endpoint, side)?;
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let t = LinkThread {
+            scope: scope.clone(),
+            gate: gate.clone(),
+            quit: quit.clone(),
+            name: format!(
+                "ganglion-link-{}-{}",
+                std::process::id(),
+                super::new_run_id()
+            ),
+            fault: LinkFault::from_env()?,
+        };
+        let thread = std::thread::Builder::new()
+            .name("link".into())
+            .spawn(move || t.run(zcfg, extra, ready_tx))
+            .map_err(|e| WireError::Link {
+                what: "link thread".into(),
+                detail: e.to_string(),
+            })?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => {
+                return Err(WireError::Link {
+                    what: "link thread".into(),
+                    detail: "died while starting".into(),
+                });
+            }
+        }
+        Ok(Bridge {
+            scope,
+            gate,
+            quit,
+            thread: Some(thread),
+        })
+    }
+
+    /// Creates the run's services with `create` and admits them to the link, with discovery
+    /// paused in between, so the link finds ours and never mirrors the other side's first.
+    pub fn admit<R>(&self, run: &str, create: impl FnOnce() -> R) -> R {
+        let _paused = self.gate.lock();
+        let r = create();
+        if let Ok(mut s) = self.scope.0.lock() {
+            *s = Some(run.to_string());
+        }
+        r
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.quit.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct LinkThread {
+    scope: Scope,
+    gate: Arc<Mutex<()>>,
+    quit: Arc<AtomicBool>,
+    name: String,
+    fault: LinkFault,
+}
+
+impl LinkThread {
+    fn run(
+        self,
+        zcfg: zenoh::Config,
+        extra: Option<Extra>,
+        ready: std::sync::mpsc::Sender<Result<(), WireError>>,
+    ) {
+        let setup = || -> Result<_, WireError> {
+            let extra = extra.map(|e| e()).transpose()?;
+            let cfg = super::config()?;
+            let node = super::node_in(&self.name, &cfg)?;
+            let carrier = open_carrier(&zcfg, &self.quit)?;
+            let carrier = FaultyCarrier {
+                inner: carrier,
+                fault: self.fault.clone(),
+            };
+            let scope = self.scope.clone();
+            let mut link =
+                Link::new(node, Tunnel::new(carrier, &cfg)).with_filter(move |n| scope.admits(n));
+            let wake = link.listener().map_err(iox("link wake listener"))?;
+            Ok((extra, link, wake))
+        };
+        let (mut extra, mut link, wake) = match setup() {
+            Ok(x) => {
+                let _ = ready.send(Ok(()));
+                x
+            }
+            Err(e) => {
+                let _ = ready.send(Err(e));
+                return;
+            }
+        };
+        let mut discovered = Instant::now() - DISCOVER_EVERY;
+        while !self.quit.load(Ordering::SeqCst) {
+            let _ = wake.timed_wait(|_| {}, PROPAGATE_EVERY);
+            if discovered.elapsed() >= DISCOVER_EVERY {
+                let _paused = self.gate.lock();
+                let _ = link.discover();
+                discovered = Instant::now();
+            }
+            let _ = link.propagate();
+            if let Some(f) = extra.as_mut() {
+                f();
+            }
+        }
+    }
+}
+
+/// The Zenoh session. A client retries every [`RETRY_EVERY`] for [`JOIN_TIMEOUT`], so an actor
+/// may start before its learner listens.
+fn open_carrier(zcfg: &zenoh::Config, quit: &AtomicBool) -> Result<ZenohCarrier, WireError> {
+    let t0 = Instant::now();
+    loop {
+        match ZenohCarrier::create(zcfg.clone()) {
+            Ok(c) => return Ok(c),
+            Err(e) if t0.elapsed() >= JOIN_TIMEOUT || quit.load(Ordering::SeqCst) => {
+                return Err(WireError::Link {
+                    what: "zenoh session".into(),
+                    detail: format!(
+                        "{e:?} (nothing answered within {} s)",
+                        JOIN_TIMEOUT.as_secs()
+                    ),
+                });
+            }
+            Err(_) => std::thread::sleep(RETRY_EVERY),
+        }
+    }
+}
+
+/// How often an actor tries to reach its learner.
+const RETRY_EVERY: Duration = Duration::from_millis(250);
+
+/// Test-only: `GANGLION_FAULT_LINK=drop:N[,N…]` makes this process's carrier drop the N-th
+/// rollout frame it receives (1-based), as a full carrier inbox would.
+#[derive(Clone, Default)]
+struct LinkFault {
+    drop: Arc<Vec<u64>>,
+    seen: Arc<AtomicU64>,
+}
+
+impl LinkFault {
+    const VAR: &str = "GANGLION_FAULT_LINK";
+
+    fn from_env() -> Result<Self, WireError> {
+        let Ok(v) = std::env::var(Self::VAR) else {
+            return Ok(Self::default());
+        };
+        let bad = || WireError::Link {
+            what: Self::VAR.into(),
+            detail: format!("`{v}` is not drop:N[,N...]"),
+        };
+        let list = v.strip_prefix("drop:").ok_or_else(bad)?;
+        let drop = list
+            .split(',')
+            .map(|n| n.parse::<u64>().map_err(|_| bad()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(LinkFault {
+            drop: Arc::new(drop),
+            seen: Arc::default(),
+        })
+    }
+}
+
+/// The Zenoh carrier, with [`LinkFault`]'s dropped frames on the rollouts channel.
+struct FaultyCarrier {
+    inner: ZenohCarrier,
+    fault: LinkFault,
+}
+
+impl Carrier for FaultyCarrier {
+    type AnnouncementError = <ZenohCarrier as Carrier>::AnnouncementError;
+    type ListError = <ZenohCarrier as Carrier>::ListError;
+    type ChannelError = <ZenohCarrier as Carrier>::ChannelError;
+    type Channel = FaultyChannel;
+
+    fn announce(&mut self, a: Announcement) -> Result<(), Self::AnnouncementError> {
+        self.inner.announce(a)
+    }
+
+    fn generation(&self) -> iceoryx2_bb_elementary::generation::Generation {
+        self.inner.generation()
+    }
+
+    fn offers(&self, callback: &mut dyn FnMut(Offer)) -> Result<(), Self::ListError> {
+        self.inner.offers(callback)
+    }
+
+    fn open_channel(&mut self, d: &ServiceDescriptor) -> Result<FaultyChannel, Self::ChannelError> {
+        let rollouts = d.name.as_str().ends_with("/rollouts") && !self.fault.drop.is_empty();
+        Ok(FaultyChannel {
+            inner: self.inner.open_channel(d)?,
+            fault: rollouts.then(|| self.fault.clone()),
+        })
+    }
+}
+
+impl Reactive for FaultyCarrier {
+    fn attach(&mut self, wake: WakeHandle) {
+        self.inner.attach(wake);
+    }
+}
+
+struct FaultyChannel {
+    inner: <ZenohCarrier as Carrier>::Channel,
+    fault: Option<LinkFault>,
+}
+
+impl Channel for FaultyChannel {
+    type Error = <<ZenohCarrier as Carrier>::Channel as Channel>::Error;
+
+    fn send(&mut self, frame: Frame<'_>) -> Result<(), Self::Error> {
+        self.inner.send(frame)
+    }
+
+    fn receive<R>(&mut self, on_frame: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, Self::Error> {
+        let Some(f) = &self.fault else {
+            return self.inner.receive(on_frame);
+        };
+        let (drop, seen) = (f.drop.clone(), f.seen.clone());
+        let mut on_frame = Some(on_frame);
+        let got = self.inner.receive(|bytes| {
+            let n = seen.fetch_add(1, Ordering::SeqCst) + 1;
+            if drop.contains(&n) {
+                eprintln!("{}: dropped rollout frame {n}", LinkFault::VAR);
+                None
+            } else {
+                on_frame.take().map(|f| f(bytes))
+            }
+        })?;
+        Ok(got.flatten())
+    }
+}

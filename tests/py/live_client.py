@@ -1,0 +1,74 @@
+"""A Foxglove WebSocket client (subprotocol foxglove.sdk.v1) for the live-view test.
+
+Usage: live_client.py PORT TIMEOUT_S
+Connects to ws://127.0.0.1:PORT (retrying while the learner starts), subscribes to /tf and
+/metrics, decodes one message of each (/tf with the protobuf schema the server advertises,
+/metrics as JSON) and prints one JSON line: {"tf": [child frame ids], "metrics": {...}}.
+Exits non-zero if either does not arrive within TIMEOUT_S.
+"""
+
+import asyncio
+import base64
+import json
+import struct
+import sys
+import time
+
+import websockets
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+
+def protobuf_class(channel):
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+
+
+async def main(port, timeout):
+    deadline = time.time() + timeout
+    while True:
+        try:
+            ws = await websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
+            )
+            break
+        except OSError:
+            if time.time() > deadline:
+                sys.exit("no server")
+            await asyncio.sleep(0.2)
+    subs, got, sid = {}, {}, 1
+    while time.time() < deadline and len(got) < 2:
+        try:
+            m = await asyncio.wait_for(ws.recv(), max(0.1, deadline - time.time()))
+        except asyncio.TimeoutError:
+            break
+        if isinstance(m, str):
+            j = json.loads(m)
+            if j.get("op") != "advertise":
+                continue
+            for c in j["channels"]:
+                if c["topic"] in ("/tf", "/metrics"):
+                    subs[sid] = c
+                    sub = {"id": sid, "channelId": c["id"]}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                    sid += 1
+        elif m[0] == 1:
+            (s,) = struct.unpack_from("<I", m, 1)
+            c = subs.get(s)
+            if c is None or c["topic"] in got:
+                continue
+            payload = m[13:]
+            if c["topic"] == "/tf":
+                tf = protobuf_class(c).FromString(payload)
+                got["/tf"] = [t.child_frame_id for t in tf.transforms]
+            else:
+                got["/metrics"] = json.loads(payload)
+    await ws.close()
+    print(json.dumps({"tf": got.get("/tf"), "metrics": got.get("/metrics")}))
+    if len(got) < 2:
+        sys.exit(f"within {timeout} s only {sorted(got)} arrived")
+
+
+asyncio.run(main(int(sys.argv[1]), float(sys.argv[2])))

@@ -1,0 +1,80 @@
+//! The live view: a real Foxglove WebSocket client (Python `websockets`, subprotocol
+//! `foxglove.sdk.v1`, in `tests/py/live_client.py`) subscribes to `/tf` and `/metrics` of a
+//! running `train --live` and decodes one message of each.
+
+use ganglion_tests::{IoxPrefix, assert_ok, signal, spawn_train, tmp};
+use std::process::Command;
+
+/// A port nothing listens on right now.
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
+    l.local_addr().expect("local address").port()
+}
+
+fn live_client(port: u16) -> serde_json::Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/live_client.py");
+    let out = Command::new("python3")
+        .args([script, &port.to_string(), "90"])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "the live client failed ({}): {}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().unwrap_or_default())
+        .unwrap_or_else(|e| panic!("live client output is not JSON ({e}): {stdout}"))
+}
+
+fn check_view(v: &serde_json::Value, env: usize) {
+    let frames: Vec<&str> = v["tf"]
+        .as_array()
+        .expect("a /tf message")
+        .iter()
+        .filter_map(|f| f.as_str())
+        .collect();
+    assert_eq!(frames.first(), Some(&format!("env{env}").as_str()), "{v}");
+    let prefix = format!("env{env}/");
+    assert!(
+        frames.len() > 3 && frames[1..].iter().all(|f| f.starts_with(&prefix)),
+        "/tf holds env {env}'s links: {v}"
+    );
+    let m = &v["metrics"];
+    assert!(m["iteration"].as_u64().is_some_and(|i| i >= 1), "{v}");
+    assert!(m["steps_per_s"].as_f64().is_some_and(|s| s > 0.0), "{v}");
+}
+
+fn live_run(tag: &str, extra: &[&str], env: usize) {
+    let p = IoxPrefix::new(tag);
+    let dir = tmp(tag);
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let live_env = env.to_string();
+    let mut args = vec!["--steps", "1000000", "--record", "none", "--live", &addr];
+    args.extend_from_slice(&["--live-env", &live_env]);
+    args.extend_from_slice(extra);
+    let child = spawn_train(&p, &dir, &args);
+    let view = live_client(port);
+    signal(child.id(), libc::SIGINT);
+    let out = child.wait_with_output().expect("learner exits");
+    assert_ok(&out, "train --live");
+    check_view(&view, env);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_foxglove_client_sees_tf_and_metrics_of_an_in_process_run() {
+    live_run("live-inproc", &["--actors", "0", "--envs", "4"], 3);
+}
+
+#[test]
+fn a_foxglove_client_sees_tf_and_metrics_of_a_run_with_actors() {
+    live_run(
+        "live-actors",
+        &["--actors", "2", "--envs-per-actor", "2"],
+        0,
+    );
+}

@@ -1,0 +1,264 @@
+//! Remote actors over iceoryx2's Zenoh link (`train --listen`, `ganglion-actor --connect`).
+//!
+//! The learner and its actors run under different iceoryx2 prefixes, so shared memory cannot
+//! carry anything between them and the link must; one test puts them in two network
+//! namespaces joined by a veth pair.
+
+use ganglion_tests::{
+    IoxPrefix, assert_ok, bin, checkpoint, same_tensors, signal, spawn_train, tmp, train,
+    wait_iterations,
+};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+const STEPS: &str = "16384";
+
+/// A TCP port nothing listens on right now.
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
+    l.local_addr().expect("local address").port()
+}
+
+/// `ganglion-actor --connect at --actor-id slot` under prefix `p`, wrapped in `wrap` (e.g.
+/// `ip netns exec NS`).
+fn actor(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, env: &[(&str, &str)]) -> Child {
+    let bin = bin("ganglion-actor");
+    let (prog, pre) = match wrap.split_first() {
+        Some((w, rest)) => (w.to_string(), rest.to_vec()),
+        None => (bin.display().to_string(), Vec::new()),
+    };
+    let mut c = Command::new(prog);
+    c.args(pre);
+    if !wrap.is_empty() {
+        c.arg(&bin);
+    }
+    c.args(["--connect", at, "--actor-id", &slot.to_string()])
+        .env("GANGLION_IOX_PREFIX", &p.0)
+        .envs(env.iter().copied())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("actor starts")
+}
+
+fn remote_args(at: &str) -> Vec<String> {
+    [
+        "--steps",
+        STEPS,
+        "--actors",
+        "2",
+        "--envs-per-actor",
+        "4",
+        "--spawn",
+        "none",
+        "--record",
+        "none",
+        "--listen",
+        at,
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// The in-process reference: the same 8 envs, collected in the learner.
+fn reference(tag: &str) -> std::path::PathBuf {
+    let p = IoxPrefix::new(tag);
+    let out = train(
+        &p,
+        &tmp(tag),
+        &[
+            "--steps", STEPS, "--actors", "0", "--envs", "8", "--record", "none",
+        ],
+    );
+    checkpoint(&out)
+}
+
+fn finish(child: Child, what: &str) -> Output {
+    let out = child.wait_with_output().expect("process exits");
+    assert_ok(&out, what);
+    out
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn remote_actors_in_another_domain_learn_the_same_bits_as_in_process() {
+    let want = reference("remote-ref");
+    let (pl, pa) = (IoxPrefix::new("remote-l"), IoxPrefix::new("remote-a"));
+    let at = format!("tcp/127.0.0.1:{}", free_port());
+    // The actors start first: they wait for the learner.
+    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
+    std::thread::sleep(Duration::from_millis(500));
+    let dir = tmp("remote");
+    let args = remote_args(&at);
+    let learner = spawn_train(
+        &pl,
+        &dir,
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let out = finish(learner, "train --listen");
+    for (k, a) in actors.into_iter().enumerate() {
+        finish(a, &format!("remote actor {k}"));
+    }
+    assert!(
+        same_tensors(&want, &checkpoint(&out)),
+        "remote actors gave other weights than --actors 0: {}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn a_lost_rollout_frame_is_requested_again_and_the_bits_hold() {
+    let want = reference("remote-lossref");
+    let (pl, pa) = (IoxPrefix::new("loss-l"), IoxPrefix::new("loss-a"));
+    let at = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = tmp("remote-loss");
+    let args = remote_args(&at);
+    let mut c = pl.learner();
+    c.args([
+        "train",
+        "--env",
+        "pr2",
+        "--policy",
+        "individual",
+        "--feature-dim",
+        "4",
+    ])
+    .args(["--seed", "5", "--json", "--run-dir"])
+    .arg(&dir)
+    .args(&args)
+    // The learner's carrier drops the 3rd and 6th rollout frames it receives.
+    .env("GANGLION_FAULT_LINK", "drop:3,6")
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let learner = c.spawn().expect("learner starts");
+    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
+    let out = finish(learner, "train --listen with dropped frames");
+    for (k, a) in actors.into_iter().enumerate() {
+        finish(a, &format!("remote actor {k}"));
+    }
+    let log = stderr(&out);
+    assert!(
+        log.matches("re-requested rollout").count() >= 2,
+        "two lost rollouts, each asked for again: {log}"
+    );
+    assert!(same_tensors(&want, &checkpoint(&out)), "{log}");
+}
+
+#[test]
+fn a_killed_remote_actor_is_replaced_by_one_that_joins_and_the_run_finishes() {
+    let (pl, pa) = (IoxPrefix::new("rkill-l"), IoxPrefix::new("rkill-a"));
+    let at = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = tmp("remote-kill");
+    let mut args = remote_args(&at);
+    args[1] = "65536".into();
+    let learner = spawn_train(
+        &pl,
+        &dir,
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let mut actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
+    wait_iterations(&dir, 2);
+    signal(actors[0].id(), libc::SIGKILL);
+    let _ = actors[0].wait();
+    // Long enough to be presumed dead.
+    std::thread::sleep(Duration::from_secs(3));
+    actors[0] = actor(&pa, &[], &at, 0, &[]);
+    let out = finish(learner, "train --listen with a killed actor");
+    let log = stderr(&out);
+    assert!(
+        log.contains("remote actor 0") && log.contains("presumed dead"),
+        "{log}"
+    );
+    let s = ganglion_tests::summary(&out);
+    assert_eq!(s.steps, 65536, "{log}");
+    for (k, a) in actors.into_iter().enumerate() {
+        finish(a, &format!("remote actor {k}"));
+    }
+}
+
+/// Two network namespaces joined by a veth pair, removed on drop.
+struct NetNs {
+    names: [String; 2],
+}
+
+impl NetNs {
+    fn new() -> Self {
+        let id = std::process::id() % 10000;
+        let names = [format!("gl{id}a"), format!("gl{id}b")];
+        let (va, vb) = (format!("vgl{id}a"), format!("vgl{id}b"));
+        let sh = |cmd: &str| {
+            let st = Command::new("sh")
+                .args(["-c", cmd])
+                .status()
+                .expect("sh runs");
+            assert!(
+                st.success(),
+                "`{cmd}` failed: network namespaces need root and iproute2"
+            );
+        };
+        for n in &names {
+            let _ = Command::new("ip").args(["netns", "del", n]).status();
+            sh(&format!("ip netns add {n} && ip -n {n} link set lo up"));
+        }
+        sh(&format!(
+            "ip link add {va} netns {} type veth peer name {vb} netns {}",
+            names[0], names[1]
+        ));
+        sh(&format!(
+            "ip -n {0} addr add 10.77.0.1/24 dev {va} && ip -n {0} link set {va} up",
+            names[0]
+        ));
+        sh(&format!(
+            "ip -n {0} addr add 10.77.0.2/24 dev {vb} && ip -n {0} link set {vb} up",
+            names[1]
+        ));
+        NetNs { names }
+    }
+}
+
+impl Drop for NetNs {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = Command::new("ip").args(["netns", "del", n]).status();
+        }
+    }
+}
+
+#[test]
+fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
+    let want = reference("netns-ref");
+    let ns = NetNs::new();
+    let (pl, pa) = (IoxPrefix::new("netns-l"), IoxPrefix::new("netns-a"));
+    let at = "tcp/10.77.0.1:7447";
+    let dir = tmp("remote-netns");
+    let learner = Command::new("ip")
+        .args(["netns", "exec", &ns.names[0]])
+        .arg(bin("ganglion-learner"))
+        .args([
+            "train",
+            "--env",
+            "pr2",
+            "--policy",
+            "individual",
+            "--feature-dim",
+            "4",
+        ])
+        .args(["--seed", "5", "--json", "--run-dir"])
+        .arg(&dir)
+        .args(remote_args(at))
+        .env("GANGLION_IOX_PREFIX", &pl.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("learner starts");
+    let wrap = ["ip", "netns", "exec", &ns.names[1]];
+    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &wrap, at, k, &[])).collect();
+    let out = finish(learner, "train --listen in a network namespace");
+    for (k, a) in actors.into_iter().enumerate() {
+        finish(a, &format!("remote actor {k}"));
+    }
+    assert!(same_tensors(&want, &checkpoint(&out)), "{}", stderr(&out));
+}
