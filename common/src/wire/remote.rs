@@ -115,9 +115,10 @@ fn zenoh_config(endpoint: &Endpoint, side: Side) -> Result<zenoh::Config, WireEr
             c.insert_json5("mode", "\"peer\"").map_err(bad)?;
             c.insert_json5("listen/endpoints", "[]").map_err(bad)?;
             c.insert_json5("connect/endpoints", &list).map_err(bad)?;
-            // Zenoh retries in the background; the actor's wait for the join bounds it.
-            c.insert_json5("connect/timeout_ms", "-1").map_err(bad)?;
-            c.insert_json5("connect/exit_on_failure", "false")
+            // A session that does not reach the learner within 1 s fails (Zenoh does not try
+            // again after a failed first connect); `open_carrier` opens another.
+            c.insert_json5("connect/timeout_ms", "1000").map_err(bad)?;
+            c.insert_json5("connect/exit_on_failure", "true")
                 .map_err(bad)?;
         }
     }
