@@ -16,9 +16,7 @@ use std::time::{Duration, Instant};
 
 pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
     // One link per iceoryx2 domain: actors of one host must not share theirs.
-    if std::env::var_os("GANGLION_SHARED_DOMAIN").is_none() {
-        wire::use_own_domain(&format!("slot{slot}_"));
-    }
+    wire::use_own_domain(&format!("slot{slot}_"));
     // What dead actors of this host left in shared memory (no learner here cleans it).
     let _ = wire::clean_stale();
     let listener = JoinListener::open(&format!("ganglion-joiner-{}", std::process::id()))?;
