@@ -9,6 +9,8 @@ mod cpu;
 mod describe;
 mod eval;
 mod experiment;
+mod live;
+mod net;
 mod pipeline;
 mod ppo;
 mod progress;
@@ -19,6 +21,7 @@ mod supervisor;
 mod train;
 mod train_args;
 mod transfer;
+mod watch;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -115,6 +118,8 @@ enum Command {
         /// End with one JSON summary line on stdout.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        net: net::NetArgs,
     },
     /// Evaluate a checkpoint with the deterministic mean action on fresh seeds.
     Eval {
@@ -137,6 +142,8 @@ enum Command {
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        live: live::LiveArgs,
     },
     /// Print a robot's joint graph, observation layout and action bounds, and with --policy
     /// the policy's exact parameter counts.
@@ -313,6 +320,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         rotate_mib,
         config,
         json,
+        net,
     } = c
     else {
         anyhow::bail!("not the train command");
@@ -336,6 +344,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         rotate_mib: flag(m, "rotate_mib", rotate_mib),
         config,
         json,
+        net,
     })
 }
 
@@ -358,6 +367,7 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             record,
             robot,
             json,
+            live,
         } => eval::run(eval::EvalArgs {
             checkpoint: &checkpoint,
             episodes,
@@ -365,6 +375,7 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             record: record.as_deref(),
             robot: robot.as_deref(),
             json,
+            live: &live,
         }),
         Command::Describe {
             env,

@@ -52,6 +52,8 @@ pub struct TrainArgs {
     pub rotate_mib: Flag<u64>,
     pub config: Option<PathBuf>,
     pub json: bool,
+    /// The live view and the remote actors' endpoint (not part of the run's config).
+    pub net: crate::net::NetArgs,
 }
 
 impl TrainArgs {
@@ -203,6 +205,7 @@ mod tests {
             rotate_mib: flag(256, false),
             config: None,
             json: false,
+            net: Default::default(),
         }
     }
 
