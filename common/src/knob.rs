@@ -23,6 +23,9 @@ pub enum KnobError {
         value: String,
         reason: String,
     },
+    /// A key of the `[task]` table; the message names it (`task.ctrl_cost = …`).
+    #[error("{0}")]
+    Task(String),
 }
 
 impl KnobError {

@@ -1,7 +1,7 @@
 //! What a run folder tells every process of the run: the `[run]` table of `config.toml` and
 //! the `pipeline.toml` of the current learner start.
 
-use crate::env::{EnvKind, EnvSpec};
+use crate::env::{EnvKind, EnvSpec, TaskTable};
 use crate::knob::{self, KnobError};
 use crate::policy::{HeadKind, PolicyKind, PolicySpec};
 use serde::{Deserialize, Serialize};
@@ -24,6 +24,9 @@ pub struct RunSection {
     pub policy: String,
     pub feature_dim: usize,
     pub head: String,
+    /// `individual`'s head sharing, `per-joint` or `per-type` (absent: per-joint).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub head_sharing: Option<String>,
     /// Env steps to train for ([1, 10^12]).
     pub steps: u64,
     /// Run seed (any u64).
@@ -44,6 +47,9 @@ pub struct RunSection {
     /// Recording files rotate at this size, MiB ([1, 1048576]).
     #[serde(default = "default_rotate_mib")]
     pub rotate_mib: u64,
+    /// The `[task]` table beside `[run]` in `config.toml` (empty: the task's defaults).
+    #[serde(skip)]
+    pub task: TaskTable,
 }
 
 fn default_record() -> String {
@@ -100,6 +106,9 @@ impl RunSection {
         if let Some(robot) = &self.robot {
             name("robot", robot, self.env_spec().map(|_| ()))?;
         }
+        if !self.task.is_empty() {
+            self.env_spec().map_err(KnobError::Task)?;
+        }
         name(
             "policy",
             &self.policy,
@@ -110,6 +119,18 @@ impl RunSection {
             &self.head,
             self.head.parse::<HeadKind>().map(|_| ()),
         )?;
+        if let Some(sharing) = &self.head_sharing {
+            name("head_sharing", sharing, self.spec().map(|_| ()))?;
+            if self.spec().is_ok_and(|s| {
+                s.sharing == crate::policy::HeadSharing::PerType && s.kind != PolicyKind::Individual
+            }) {
+                return Err(KnobError::invalid(
+                    "head_sharing",
+                    format!("{sharing:?}"),
+                    format!("is for individual, not {}", self.policy),
+                ));
+            }
+        }
         name("record", &self.record, self.record_mode().map(|_| ()))?;
         knob::run::STEPS.check("steps", self.steps)?;
         knob::run::ENVS.check("envs", self.envs)?;
@@ -138,7 +159,7 @@ impl RunSection {
             .as_deref()
             .map(|p| crate::env::robot_file::load(Path::new(p)).map_err(|e| e.to_string()))
             .transpose()?;
-        EnvSpec::with_robot(self.env_kind()?, obs, robot)
+        EnvSpec::with_robot(self.env_kind()?, obs, robot)?.with_task(&self.task)
     }
 
     pub fn spec(&self) -> Result<PolicySpec, String> {
@@ -146,6 +167,12 @@ impl RunSection {
             kind: self.policy.parse::<PolicyKind>()?,
             k: self.feature_dim,
             head: self.head.parse::<HeadKind>()?,
+            sharing: self
+                .head_sharing
+                .as_deref()
+                .map(str::parse)
+                .transpose()?
+                .unwrap_or_default(),
         })
     }
 
@@ -203,9 +230,12 @@ impl RunSection {
         #[derive(Deserialize)]
         struct Only {
             run: RunSection,
+            #[serde(default)]
+            task: TaskTable,
         }
-        let only: Only = toml::from_str(text)
+        let mut only: Only = toml::from_str(text)
             .map_err(|e| RunError::Toml(toml_error(&path.display().to_string(), text, &e)))?;
+        only.run.task = only.task;
         only.run.validate().map_err(|e| RunError::File {
             path: path.to_path_buf(),
             message: e.to_string(),

@@ -118,9 +118,12 @@ fn parse_config(text: &str) -> Result<(RunSection, NormSettings), String> {
     struct Stored {
         run: RunSection,
         #[serde(default)]
+        task: crate::env::TaskTable,
+        #[serde(default)]
         ppo: NormSettings,
     }
-    let s: Stored = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    let mut s: Stored = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    s.run.task = s.task;
     s.run.validate().map_err(|e| e.to_string())?;
     Ok((s.run, s.ppo))
 }

@@ -4,7 +4,7 @@ use ganglion_common::checkpoint::{self, Checkpoint, CheckpointError, Meta};
 use ganglion_common::env::EnvKind;
 use ganglion_common::nn::Adam;
 use ganglion_common::norm::RunningStats;
-use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -15,6 +15,7 @@ fn policy(kind: PolicyKind, k: usize) -> Policy {
             kind,
             k,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         },
         env.graph(),
         env.layout(),

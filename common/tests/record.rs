@@ -5,7 +5,7 @@
 
 use ganglion_common::env::EnvKind;
 use ganglion_common::norm::RunningStats;
-use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
 use ganglion_common::record::{
     self, DEFAULT_ROTATE_BYTES, FileScan, RecordMode, Recorder, RecorderConfig, Step,
 };
@@ -37,6 +37,7 @@ fn recording_of(kind: EnvKind) -> &'static Path {
             kind: PolicyKind::Mlp,
             k: 16,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         };
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");

@@ -3,7 +3,7 @@
 use ganglion_common::env::EnvKind;
 use ganglion_common::episode::EnvTracker;
 use ganglion_common::norm::RunningStats;
-use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
 use ganglion_common::rollout::{EnvGroup, Rollout, collect_all, split_groups};
 
 #[test]
@@ -14,6 +14,7 @@ fn any_split_of_the_envs_collects_the_same_bits() {
             kind: PolicyKind::Individual,
             k: 4,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         };
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
@@ -69,6 +70,7 @@ fn envs_restored_from_their_cursors_continue_bit_for_bit() {
             kind: PolicyKind::Mlp,
             k: 8,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         };
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");

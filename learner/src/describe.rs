@@ -24,11 +24,11 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     let policy = spec
         .map(|s| Policy::new(s, env.graph(), env.layout(), env.action_dim()))
         .transpose()
-        .map_err(|e| anyhow::anyhow!("--feature-dim: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("--policy: {e}"))?;
     if as_json {
         let mut j = to_json(env.as_ref(), env_spec);
         if let Some(p) = &policy {
-            j["policy"] = json!({"kind": p.spec.kind.name(), "feature_dim": p.spec.k, "head": p.spec.head.name()});
+            j["policy"] = json!({"kind": p.spec.kind.name(), "feature_dim": p.spec.k, "head": p.spec.head.name(), "head_sharing": p.spec.sharing.name()});
             j["params"] = serde_json::to_value(p.counts())?;
         }
         println!("{j}");
@@ -96,10 +96,11 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     if let Some(p) = &policy {
         let c = p.counts();
         println!(
-            "\n{} k={} head={}: {} parameters ({} policy): encoder {}, propagation {}, heads {}, log_std {}, value {}",
+            "\n{} k={} head={} ({}): {} parameters ({} policy): encoder {}, propagation {}, heads {}, log_std {}, value {}",
             p.spec.kind,
             p.spec.k,
             p.spec.head.name(),
+            p.spec.sharing.name(),
             c.total,
             c.policy_total,
             c.encoder,

@@ -26,7 +26,7 @@ mod watch;
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 use ganglion_common::env::{EnvKind, ObsSet};
-use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind, PolicySpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use train_args::{Flag, TrainArgs};
@@ -167,6 +167,9 @@ enum Command {
         /// Per-joint head of `individual`: linear or mlp.
         #[arg(long, default_value = "linear", value_parser = parse_head)]
         head: HeadKind,
+        /// Heads of `individual`: per-joint or per-type.
+        #[arg(long, default_value = "per-joint", value_parser = parse_sharing)]
+        head_sharing: HeadSharing,
         /// Print one JSON object on one line instead of a table.
         #[arg(long)]
         json: bool,
@@ -279,6 +282,10 @@ struct PolicyArgs {
     /// Per-joint head of `individual`: linear (A_u) or mlp.
     #[arg(long, default_value = "linear", value_parser = parse_head)]
     head: HeadKind,
+    /// Heads of `individual`: per-joint (the paper's A_u) or per-type (one per node type,
+    /// shared by its joints, so the policy can run on other robots with `eval --robot`).
+    #[arg(long, default_value = "per-joint", value_parser = parse_sharing)]
+    head_sharing: HeadSharing,
 }
 
 fn parse_env(s: &str) -> Result<EnvKind, String> {
@@ -290,6 +297,10 @@ fn parse_policy(s: &str) -> Result<PolicyKind, String> {
 }
 
 fn parse_head(s: &str) -> Result<HeadKind, String> {
+    s.parse()
+}
+
+fn parse_sharing(s: &str) -> Result<HeadSharing, String> {
     s.parse()
 }
 
@@ -332,6 +343,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         policy: flag(m, "policy", policy.policy),
         feature_dim: flag(m, "feature_dim", policy.feature_dim),
         head: flag(m, "head", policy.head),
+        head_sharing: flag(m, "head_sharing", policy.head_sharing),
         steps,
         seed: flag(m, "seed", seed),
         run_dir,
@@ -384,6 +396,7 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             policy,
             feature_dim,
             head,
+            head_sharing,
             json,
         } => describe::run(
             describe::env_spec(env, obs, robot.as_deref())?,
@@ -391,6 +404,7 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
                 kind,
                 k: feature_dim,
                 head,
+                sharing: head_sharing,
             }),
             json,
         ),

@@ -3,7 +3,7 @@
 
 use crate::config::PpoConfig;
 use anyhow::Context;
-use ganglion_common::env::{EnvKind, EnvSpec};
+use ganglion_common::env::{EnvKind, EnvSpec, TaskTable};
 use ganglion_common::knob::KnobError;
 use ganglion_common::policy::PolicySpec;
 pub use ganglion_common::run::RunSection;
@@ -13,13 +13,43 @@ use std::path::{Path, PathBuf};
 
 /// The whole `config.toml` of a run: what `--resume` and the actors read, and what
 /// `train --config` accepts to repeat a run.
+/// Its `[task]` table is `run.task`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "RunFileTables", into = "RunFileTables")]
 pub struct RunFile {
     pub run: RunSection,
     /// PPO settings; an absent table means the defaults.
-    #[serde(default)]
     pub ppo: PpoConfig,
+}
+
+/// The tables of `config.toml` as they are written: `[run]`, `[task]` (when not empty) and
+/// `[ppo]`.
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunFileTables {
+    run: RunSection,
+    #[serde(default, skip_serializing_if = "TaskTable::is_empty")]
+    task: TaskTable,
+    #[serde(default)]
+    ppo: PpoConfig,
+}
+
+impl From<RunFileTables> for RunFile {
+    fn from(t: RunFileTables) -> Self {
+        let mut run = t.run;
+        run.task = t.task;
+        RunFile { run, ppo: t.ppo }
+    }
+}
+
+impl From<RunFile> for RunFileTables {
+    fn from(f: RunFile) -> Self {
+        RunFileTables {
+            task: f.run.task.clone(),
+            run: f.run,
+            ppo: f.ppo,
+        }
+    }
 }
 
 impl RunFile {
@@ -68,12 +98,14 @@ impl RunFile {
     }
 }
 
-/// What `train --config` reads: a run's whole `config.toml` (a `[run]` table, and `[ppo]`),
-/// or PPO settings alone, as a bare table or as a `[ppo]` table.
+/// What `train --config` reads: a run's whole `config.toml` (a `[run]` table, and `[ppo]` and
+/// `[task]`), or settings alone: PPO settings as a bare table, or `[ppo]` and `[task]` tables.
 #[derive(Debug)]
+// Read once per start, so the size of the larger variant does not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum ConfigFile {
     Run(RunFile),
-    Ppo(PpoConfig),
+    Settings { ppo: PpoConfig, task: TaskTable },
 }
 
 impl ConfigFile {
@@ -89,19 +121,29 @@ impl ConfigFile {
         if table.contains_key("run") {
             return RunFile::from_toml(text, label).map(ConfigFile::Run);
         }
-        if table.contains_key("ppo") {
+        if table.contains_key("ppo") || table.contains_key("task") {
             #[derive(Deserialize)]
             #[serde(deny_unknown_fields)]
-            struct PpoOnly {
+            struct Tables {
+                #[serde(default)]
                 ppo: PpoConfig,
+                #[serde(default)]
+                task: TaskTable,
             }
-            let only: PpoOnly = toml::from_str(text).map_err(toml_err)?;
-            only.ppo
+            let t: Tables = toml::from_str(text).map_err(toml_err)?;
+            t.ppo
                 .validate()
                 .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
-            return Ok(ConfigFile::Ppo(only.ppo));
+            return Ok(ConfigFile::Settings {
+                ppo: t.ppo,
+                task: t.task,
+            });
         }
-        PpoConfig::from_toml(text, label).map(ConfigFile::Ppo)
+        let ppo = PpoConfig::from_toml(text, label)?;
+        Ok(ConfigFile::Settings {
+            ppo,
+            task: TaskTable::default(),
+        })
     }
 }
 
@@ -203,6 +245,7 @@ mod tests {
             policy: "individual".into(),
             feature_dim: 4,
             head: "linear".into(),
+            head_sharing: None,
             steps: 2048,
             seed: 1,
             envs: 8,
@@ -210,6 +253,7 @@ mod tests {
             steps_per_env: 256,
             record: "none".into(),
             rotate_mib: 256,
+            task: TaskTable::default(),
         }
     }
 
@@ -241,6 +285,45 @@ mod tests {
                 .ppo
                 .obs_std_floor,
             0.0
+        );
+    }
+
+    #[test]
+    fn the_task_table_round_trips_and_is_checked() {
+        let mut run = section();
+        run.env = "locomotion".into();
+        run.task = toml::from_str("ctrl_cost = 0.25\nmax_steps = 300").expect("task");
+        let f = RunFile {
+            run,
+            ppo: PpoConfig::default(),
+        };
+        let text = f.to_toml();
+        assert!(text.contains("[task]"), "{text}");
+        let back = RunFile::from_toml(&text, "c.toml").expect("round trip");
+        assert_eq!(back, f);
+        let spec = back.env_spec().expect("spec");
+        assert_eq!(spec.task.map(|t| t.max_steps), Some(Some(300)));
+        // No [task] table is written when nothing is overridden.
+        assert!(
+            !RunFile {
+                run: section(),
+                ppo: PpoConfig::default()
+            }
+            .to_toml()
+            .contains("[task]")
+        );
+        let bad = text.replace("ctrl_cost = 0.25", "ctrl_cost = 1e300");
+        let e = RunFile::from_toml(&bad, "c.toml").unwrap_err().to_string();
+        assert!(
+            e.starts_with("c.toml: ") && e.contains("task.ctrl_cost"),
+            "{e}"
+        );
+        let pr2 = text.replace("env = \"locomotion\"", "env = \"pr2\"");
+        let e = RunFile::from_toml(&pr2, "c.toml").unwrap_err().to_string();
+        assert!(e.contains("takes no [task] table"), "{e}");
+        let settings = ConfigFile::from_toml("[task]\nhealthy_reward = 0.5\n", "t.toml");
+        assert!(
+            matches!(settings, Ok(ConfigFile::Settings { task, .. }) if task.healthy_reward == Some(0.5))
         );
     }
 }

@@ -6,7 +6,7 @@ use crate::config::PpoConfig;
 use crate::run::{ConfigFile, RunFile, RunSection};
 use ganglion_common::env::{EnvKind, EnvSpec, ObsSet, robot_file};
 use ganglion_common::knob::run as ranges;
-use ganglion_common::policy::{HeadKind, PolicyKind};
+use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind};
 use std::path::PathBuf;
 
 pub const DEFAULT_STEPS: u64 = 1_000_000;
@@ -40,6 +40,7 @@ pub struct TrainArgs {
     pub policy: Flag<PolicyKind>,
     pub feature_dim: Flag<usize>,
     pub head: Flag<HeadKind>,
+    pub head_sharing: Flag<HeadSharing>,
     pub steps: Option<u64>,
     pub seed: Flag<u64>,
     pub run_dir: Option<PathBuf>,
@@ -80,12 +81,12 @@ impl TrainArgs {
     /// PPO settings alone) with the flags given on the command line over it.
     /// `steps_per_env` is recomputed from the result.
     pub fn fresh_run_file(&self) -> anyhow::Result<RunFile> {
-        let (base, ppo) = match &self.config {
+        let (base, ppo, file_task) = match &self.config {
             Some(path) => match ConfigFile::read(path)? {
-                ConfigFile::Run(f) => (Some(f.run), f.ppo),
-                ConfigFile::Ppo(ppo) => (None, ppo),
+                ConfigFile::Run(f) => (Some(f.run), f.ppo, None),
+                ConfigFile::Settings { ppo, task } => (None, ppo, Some(task)),
             },
-            None => (None, PpoConfig::default()),
+            None => (None, PpoConfig::default(), None),
         };
         self.check_flags()?;
         let b = base.as_ref();
@@ -125,6 +126,17 @@ impl TrainArgs {
             .map_err(|e| anyhow::anyhow!("--robot: {e}"))?;
         let env_spec = EnvSpec::with_robot(kind, self.obs.or(file_obs), file)
             .map_err(|e| anyhow::anyhow!("--obs/--robot: {e}"))?;
+        // A settings file's [task] applies to the task run; a run's, only to its own task.
+        let task = file_task
+            .or_else(|| same_task.map(|r| r.task.clone()))
+            .unwrap_or_default();
+        if let Err(e) = env_spec.with_task(&task) {
+            let file = self
+                .config
+                .as_deref()
+                .unwrap_or(std::path::Path::new("--config"));
+            anyhow::bail!("{}: [task]: {e}", file.display());
+        }
         let run = RunSection {
             env: kind.name().into(),
             obs: Some(env_spec.obs.name().into()),
@@ -132,6 +144,9 @@ impl TrainArgs {
             policy: self.policy.clone().over(spec.map(|s| s.kind)).name().into(),
             feature_dim: self.feature_dim.clone().over(spec.map(|s| s.k)),
             head: self.head.clone().over(spec.map(|s| s.head)).name().into(),
+            head_sharing: Some(self.head_sharing.clone().over(spec.map(|s| s.sharing)))
+                .filter(|s| *s != HeadSharing::PerJoint)
+                .map(|s| s.name().into()),
             steps: self.steps.or(b.map(|r| r.steps)).unwrap_or(DEFAULT_STEPS),
             seed: self.seed.clone().over(b.map(|r| r.seed)),
             envs,
@@ -139,6 +154,7 @@ impl TrainArgs {
             steps_per_env: ppo.steps_per_env(envs),
             record: self.record.clone().over(b.map(|r| r.record.clone())),
             rotate_mib: self.rotate_mib.clone().over(b.map(|r| r.rotate_mib)),
+            task,
         };
         Ok(RunFile { run, ppo })
     }
@@ -193,6 +209,7 @@ mod tests {
             policy: flag(PolicyKind::Individual, false),
             feature_dim: flag(4, false),
             head: flag(HeadKind::Linear, false),
+            head_sharing: flag(HeadSharing::PerJoint, false),
             steps: None,
             seed: flag(1, false),
             run_dir: None,

@@ -25,6 +25,16 @@ fn unused_by_mean(name: &str) -> bool {
     name == "log_std" || name.starts_with("value.")
 }
 
+/// How to train a policy that transfers, when there is a way.
+fn hint(source: &Policy) -> &'static str {
+    match source.spec.kind {
+        ganglion_common::policy::PolicyKind::Individual => {
+            " (train individual with --head-sharing per-type to share one head per node type)"
+        }
+        _ => "",
+    }
+}
+
 pub fn transfer(
     source: &Policy,
     params: &[f32],
@@ -60,16 +70,18 @@ pub fn transfer(
             }
             _ if unused_by_mean(&e.name) => {}
             Some(s) => anyhow::bail!(
-                "{} has per-joint or whole-observation parameters: '{}' is {:?} on the target robot and {:?} in the checkpoint, so it cannot run on a robot with another joint count",
+                "{} has per-joint or whole-observation parameters: '{}' is {:?} on the target robot and {:?} in the checkpoint, so it cannot run on a robot with another joint count{}",
                 source.spec.kind,
                 e.name,
                 e.shape,
-                s.shape
+                s.shape,
+                hint(source)
             ),
             None => anyhow::bail!(
-                "{} has per-joint parameters: '{}' exists only for the target robot's joints, so it cannot run on a robot with another joint count",
+                "{} has per-joint parameters: '{}' exists only for the target robot's joints, so it cannot run on a robot with another joint count{}",
                 source.spec.kind,
-                e.name
+                e.name,
+                hint(source)
             ),
         }
     }

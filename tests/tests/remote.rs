@@ -227,12 +227,34 @@ impl Drop for NetNs {
     }
 }
 
+/// `tests/py/delay_proxy.py` in namespace `ns`: listens on `listen`, forwards to `target`,
+/// delaying each direction by `ms`.
+fn delay_proxy(ns: &str, listen: &str, target: &str, ms: u32) -> Child {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/delay_proxy.py");
+    let mut c = Command::new("ip")
+        .args(["netns", "exec", ns, "python3", script, listen, target])
+        .arg(ms.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs the delay proxy");
+    let mut line = String::new();
+    let out = c.stdout.as_mut().expect("proxy stdout");
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(out), &mut line)
+        .expect("proxy output");
+    assert_eq!(line.trim(), "listening", "the delay proxy did not start");
+    c
+}
+
+/// The learner in one namespace, the actors in the other, reaching it through a proxy that
+/// delays every byte by 1 ms each way (a 2 ms round trip on top of the veth pair).
 #[test]
 fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
     let want = reference("netns-ref");
     let ns = NetNs::new();
     let (pl, pa) = (IoxPrefix::new("netns-l"), IoxPrefix::new("netns-a"));
     let at = "tcp/10.77.0.1:7447";
+    let proxy = delay_proxy(&ns.names[1], "127.0.0.1:7448", "10.77.0.1:7447", 1);
     let dir = tmp("remote-netns");
     let learner = Command::new("ip")
         .args(["netns", "exec", &ns.names[0]])
@@ -255,10 +277,25 @@ fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
         .spawn()
         .expect("learner starts");
     let wrap = ["ip", "netns", "exec", &ns.names[1]];
-    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &wrap, at, k, &[])).collect();
+    let via = "tcp/127.0.0.1:7448";
+    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &wrap, via, k, &[])).collect();
     let out = finish(learner, "train --listen in a network namespace");
     for (k, a) in actors.into_iter().enumerate() {
         finish(a, &format!("remote actor {k}"));
     }
+    signal(proxy.id(), libc::SIGTERM);
+    let carried = proxy.wait_with_output().expect("proxy exits");
+    let text = String::from_utf8_lossy(&carried.stdout);
+    let totals: serde_json::Value = text
+        .lines()
+        .last()
+        .and_then(|l| serde_json::from_str(l).ok())
+        .unwrap_or_else(|| panic!("the proxy printed no totals: {text}"));
+    let bytes = |k: &str| totals[k].as_u64().unwrap_or(0);
+    assert!(
+        bytes("up") > 0 && bytes("down") > 0,
+        "nothing crossed the proxy: {totals}"
+    );
+    eprintln!("through the 1 ms proxy: {totals}");
     assert!(same_tensors(&want, &checkpoint(&out)), "{}", stderr(&out));
 }

@@ -138,9 +138,13 @@ fn issue_16_describe_reports_masses_and_refuses_with_file_and_line() {
 }
 
 fn train_centipede4(policy: &str, dir: &std::path::Path) -> String {
+    train_centipede4_with(policy, &[], dir)
+}
+
+fn train_centipede4_with(policy: &str, extra: &[&str], dir: &std::path::Path) -> String {
     let d = dir.display().to_string();
     let f = asset("centipede4.xml");
-    let out = learner(&[
+    let mut args = vec![
         "train",
         "--robot",
         &f,
@@ -159,7 +163,9 @@ fn train_centipede4(policy: &str, dir: &std::path::Path) -> String {
         "--run-dir",
         &d,
         "--json",
-    ]);
+    ];
+    args.extend(extra);
+    let out = learner(&args);
     assert_ok(&out, format_args!("train {policy} on centipede4"));
     summary(&out).checkpoint.display().to_string()
 }
@@ -206,6 +212,98 @@ fn issue_16_nervenet_transfers_across_body_sizes_and_per_joint_policies_are_refu
             "{policy}: {err}"
         );
         let _ = std::fs::remove_dir_all(&d);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn issue_16_individual_with_per_type_heads_transfers() {
+    let dir = tmp("transfer-per-type");
+    let ckpt = train_centipede4_with("individual", &["--head-sharing", "per-type"], &dir);
+    for other in ["centipede4.xml", "centipede8.xml"] {
+        let f = asset(other);
+        let out = learner(&[
+            "eval",
+            "--checkpoint",
+            &ckpt,
+            "--robot",
+            &f,
+            "--episodes",
+            "2",
+            "--json",
+        ]);
+        assert_ok(&out, format_args!("eval per-type individual on {other}"));
+        let j = ganglion_tests::last_json(&out);
+        assert!(
+            j["mean_forward_speed"].as_f64().is_some_and(f64::is_finite),
+            "{other}: {j}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn issue_16_a_task_table_sets_the_task_and_is_kept_in_the_run() {
+    let dir = tmp("task-table");
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let cfg = dir.join("task.toml");
+    std::fs::write(&cfg, "[task]\nmax_steps = 40\nhealthy_reward = 0.5\n").expect("write");
+    let run = dir.join("run");
+    let (c, r, f) = (
+        cfg.display().to_string(),
+        run.display().to_string(),
+        asset("hopper.xml"),
+    );
+    let base = [
+        "--steps", "2048", "--actors", "0", "--envs", "4", "--record", "none",
+    ];
+    let mut args = vec![
+        "train",
+        "--robot",
+        &f,
+        "--config",
+        &c,
+        "--run-dir",
+        &r,
+        "--json",
+    ];
+    args.extend(base);
+    let out = learner(&args);
+    assert_ok(&out, "train --config task.toml");
+    let written = std::fs::read_to_string(run.join("config.toml")).expect("config.toml");
+    assert!(
+        written.contains("[task]") && written.contains("max_steps = 40"),
+        "{written}"
+    );
+    let ckpt = summary(&out).checkpoint.display().to_string();
+    let ev = learner(&["eval", "--checkpoint", &ckpt, "--episodes", "3", "--json"]);
+    assert_ok(&ev, "eval of a run with a [task] table");
+    let j = ganglion_tests::last_json(&ev);
+    assert!(j["mean_length"].as_f64().is_some_and(|l| l <= 40.0), "{j}");
+    // A key that does not fit the task, and one out of range, name the file and the key.
+    for (bad, needle) in [
+        ("[task]\nhealthy_reward = 0.5\n", "reach"),
+        ("[task]\nctrl_cost = 1e300\n", "task.ctrl_cost"),
+    ] {
+        std::fs::write(&cfg, bad).expect("write");
+        let task = if needle == "reach" {
+            "reach"
+        } else {
+            "locomotion"
+        };
+        let robot = if task == "reach" {
+            asset("pr2.xml")
+        } else {
+            f.clone()
+        };
+        let out = learner(&[
+            "train", "--task", task, "--robot", &robot, "--config", &c, "--steps", "2048",
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.code() == Some(2) && err.contains("task.toml") && err.contains(needle),
+            "{bad}: {err}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,6 +12,7 @@ mod locomotion;
 mod locomotion_config;
 mod pr2;
 pub mod robot_file;
+mod task;
 
 pub use centipede::{Centipede, CentipedeConfig};
 pub use layout::{NodeSlice, ObsLayout};
@@ -19,6 +20,7 @@ pub use locomotion::Locomotion;
 pub use locomotion_config::{LocomotionConfig, VelNoise};
 pub use pr2::{Pr2Config, Pr2Reach};
 pub use robot_file::{Preset, RobotFile};
+pub use task::TaskTable;
 
 use crate::robot::{JointGraph, NodeId, Pose3};
 use std::fmt;
@@ -181,6 +183,8 @@ pub struct EnvSpec {
     /// The robot of `locomotion` and `reach` (`None`: their default robot; unused by the
     /// built-in tasks).
     pub robot: Option<&'static RobotFile>,
+    /// The `[task]` table's overrides of the generic task's settings (`None`: the defaults).
+    pub task: Option<&'static TaskTable>,
 }
 
 impl PartialEq for RobotFile {
@@ -206,6 +210,7 @@ impl EnvSpec {
             kind,
             obs,
             robot: None,
+            task: None,
         })
     }
 
@@ -229,6 +234,16 @@ impl EnvSpec {
         Ok(spec)
     }
 
+    /// This spec with the `[task]` table `task` (checked against the task and its robot).
+    pub fn with_task(mut self, task: &TaskTable) -> Result<Self, String> {
+        task.validate(self.kind)?;
+        self.task = (!task.is_empty()).then(|| task.clone().intern());
+        if self.kind.is_generic() {
+            self.try_make()?;
+        }
+        Ok(self)
+    }
+
     /// The robot file a generic task runs on.
     pub fn robot_file(self) -> Option<&'static RobotFile> {
         match self.kind {
@@ -246,14 +261,20 @@ impl EnvSpec {
         };
         Ok(match (self.kind, file) {
             (EnvKind::Locomotion, Some(f)) => {
-                let cfg = LocomotionConfig::for_robot(&f.robot, f.preset);
+                let mut cfg = LocomotionConfig::for_robot(&f.robot, f.preset);
+                if let Some(t) = self.task {
+                    cfg = t.locomotion(cfg);
+                }
                 Box::new(Locomotion::new(f.robot.clone(), cfg).map_err(err)?)
             }
             (EnvKind::Reach, Some(f)) => {
-                let cfg = Pr2Config {
+                let mut cfg = Pr2Config {
                     obs: self.obs,
                     ..Pr2Config::default()
                 };
+                if let Some(t) = self.task {
+                    cfg = t.reach(cfg);
+                }
                 Box::new(Pr2Reach::with_robot(f.robot.clone(), EnvKind::Reach, cfg).map_err(err)?)
             }
             (EnvKind::Pr2, _) => Box::new(Pr2Reach::new(Pr2Config {
@@ -277,6 +298,7 @@ impl From<EnvKind> for EnvSpec {
             kind,
             obs: kind.default_obs(),
             robot: None,
+            task: None,
         }
     }
 }

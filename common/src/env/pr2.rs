@@ -19,6 +19,8 @@ pub struct Pr2Config {
     pub solver_iterations: usize,
     /// What the nodes observe (default `jacobian`, which learns best).
     pub obs: ObsSet,
+    /// Physics steps per env step (default: 5 on pr2, about 0.05 s on other arms).
+    pub frame_skip: Option<usize>,
 }
 
 impl Default for Pr2Config {
@@ -28,6 +30,7 @@ impl Default for Pr2Config {
             max_steps: 100,
             solver_iterations: 1,
             obs: ObsSet::Jacobian,
+            frame_skip: None,
         }
     }
 }
@@ -87,7 +90,9 @@ impl Pr2Reach {
             friction: FrictionRule::Average,
         };
         let obs = vec![0.0; layout.dim];
-        let frame_skip = if kind == EnvKind::Pr2 {
+        let frame_skip = if let Some(n) = cfg.frame_skip {
+            n
+        } else if kind == EnvKind::Pr2 {
             FRAME_SKIP
         } else {
             ((0.05 / model.timestep).round() as usize).max(1)

@@ -62,7 +62,38 @@ pub struct GraphCache<T> {
 #[derive(Clone, Copy, Debug)]
 pub enum GraphVariant {
     NerveNet,
-    Individual { mlp_head: bool },
+    /// `per_type`: one head per node type, shared by its joints (`--head-sharing per-type`).
+    Individual {
+        mlp_head: bool,
+        per_type: bool,
+    },
+}
+
+/// One head per actuated joint (`head.<joint>`), or with `per_type` one per node type
+/// (`head.<type>`) that the type's joints share. A shared head is one set of offsets into the
+/// parameters, so each joint's backward pass adds its gradient into the same place.
+fn heads<H: Clone>(
+    graph: &JointGraph,
+    actuated: &[(usize, usize)],
+    per_type: bool,
+    mut make: impl FnMut(&str) -> H,
+) -> Vec<H> {
+    let mut by_type: Vec<(NodeType, H)> = Vec::new();
+    actuated
+        .iter()
+        .map(|&(u, _)| {
+            let node = &graph.nodes()[u];
+            if !per_type {
+                return make(&format!("head.{}", node.name));
+            }
+            if let Some((_, h)) = by_type.iter().find(|(t, _)| *t == node.ty) {
+                return h.clone();
+            }
+            let h = make(&format!("head.{}", node.ty.name()));
+            by_type.push((node.ty, h.clone()));
+            h
+        })
+        .collect()
 }
 
 impl GraphNet {
@@ -130,34 +161,18 @@ impl GraphNet {
                 0.01,
                 false,
             )),
-            GraphVariant::Individual { mlp_head: false } => Head::PerJointLinear(
-                actuated
-                    .iter()
-                    .map(|&(u, _)| {
-                        Linear::new(
-                            layout,
-                            &format!("head.{}", graph.nodes()[u].name),
-                            k,
-                            1,
-                            0.01,
-                        )
-                    })
-                    .collect(),
-            ),
-            GraphVariant::Individual { mlp_head: true } => Head::PerJointMlp(
-                actuated
-                    .iter()
-                    .map(|&(u, _)| {
-                        Mlp::new(
-                            layout,
-                            &format!("head.{}", graph.nodes()[u].name),
-                            &[k, 32, 1],
-                            0.01,
-                            false,
-                        )
-                    })
-                    .collect(),
-            ),
+            GraphVariant::Individual {
+                mlp_head: false,
+                per_type,
+            } => Head::PerJointLinear(heads(graph, &actuated, per_type, |name| {
+                Linear::new(layout, name, k, 1, 0.01)
+            })),
+            GraphVariant::Individual {
+                mlp_head: true,
+                per_type,
+            } => Head::PerJointMlp(heads(graph, &actuated, per_type, |name| {
+                Mlp::new(layout, name, &[k, 32, 1], 0.01, false)
+            })),
         };
         GraphNet {
             shape,

@@ -84,6 +84,39 @@ impl FromStr for HeadKind {
     }
 }
 
+/// Which joints share one head of the `individual` policy (`--head-sharing`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum HeadSharing {
+    /// One head per actuated joint, A_u (the paper's method).
+    #[default]
+    PerJoint,
+    /// One head per node type, shared by the joints of that type: the policy then has no
+    /// per-joint tensor and runs on robots with other joint counts (`eval --robot`).
+    PerType,
+}
+
+impl HeadSharing {
+    pub fn name(self) -> &'static str {
+        match self {
+            HeadSharing::PerJoint => "per-joint",
+            HeadSharing::PerType => "per-type",
+        }
+    }
+}
+
+impl FromStr for HeadSharing {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "per-joint" => Ok(HeadSharing::PerJoint),
+            "per-type" => Ok(HeadSharing::PerType),
+            other => Err(format!(
+                "unknown head sharing '{other}' (per-joint or per-type)"
+            )),
+        }
+    }
+}
+
 /// Everything that fixes a policy's architecture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PolicySpec {
@@ -92,6 +125,8 @@ pub struct PolicySpec {
     pub k: usize,
     /// Only meaningful for `individual`.
     pub head: HeadKind,
+    /// Only meaningful for `individual`.
+    pub sharing: HeadSharing,
 }
 
 /// Exact parameter counts by component.
@@ -153,6 +188,12 @@ impl Policy {
         if spec.k == 0 {
             return Err("feature dimension must be at least 1".into());
         }
+        if spec.sharing == HeadSharing::PerType && spec.kind != PolicyKind::Individual {
+            return Err(format!(
+                "--head-sharing per-type is for individual; {} has no per-joint heads",
+                spec.kind
+            ));
+        }
         let mut layout = ParamLayout::default();
         let obs_dim = obs.dim;
         let body = match spec.kind {
@@ -168,6 +209,7 @@ impl Policy {
                     PolicyKind::NerveNet => GraphVariant::NerveNet,
                     _ => GraphVariant::Individual {
                         mlp_head: spec.head == HeadKind::Mlp,
+                        per_type: spec.sharing == HeadSharing::PerType,
                     },
                 };
                 Body::Graph(Box::new(GraphNet::new(

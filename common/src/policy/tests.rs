@@ -6,12 +6,25 @@ use crate::env::EnvKind;
 use crate::nn::Float;
 
 fn specs() -> Vec<PolicySpec> {
-    let s = |kind, k, head| PolicySpec { kind, k, head };
+    let s = |kind, k, head| PolicySpec {
+        kind,
+        k,
+        head,
+        sharing: HeadSharing::PerJoint,
+    };
     vec![
         s(PolicyKind::Mlp, 6, HeadKind::Linear),
         s(PolicyKind::NerveNet, 5, HeadKind::Linear),
         s(PolicyKind::Individual, 3, HeadKind::Linear),
         s(PolicyKind::Individual, 3, HeadKind::Mlp),
+        PolicySpec {
+            sharing: HeadSharing::PerType,
+            ..s(PolicyKind::Individual, 3, HeadKind::Linear)
+        },
+        PolicySpec {
+            sharing: HeadSharing::PerType,
+            ..s(PolicyKind::Individual, 2, HeadKind::Mlp)
+        },
     ]
 }
 
@@ -153,6 +166,14 @@ fn parameter_counts_add_up_and_match_nervenet_blocks() {
             );
         }
     }
+    // A per-type head is one k → 1 map shared by every joint (all joints are of one type).
+    for env in [EnvKind::Pr2, EnvKind::Centipede] {
+        let spec = PolicySpec {
+            sharing: HeadSharing::PerType,
+            ..specs()[2]
+        };
+        assert_eq!(policy_for(env, spec).counts().heads, spec.k + 1);
+    }
     // NerveNet's blocks at k = 64 (reference/nervenet.md §4): one message MLP is 3 layers there
     // (12,480); ours is k → k → k per type (2 × 8,320); one GRU is 6·64² + 3·64 = 24,768.
     let c = policy_for(
@@ -161,6 +182,7 @@ fn parameter_counts_add_up_and_match_nervenet_blocks() {
             kind: PolicyKind::NerveNet,
             k: 64,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         },
     )
     .counts();

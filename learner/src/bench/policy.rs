@@ -5,7 +5,7 @@ use crate::config::PpoConfig;
 use crate::ppo::LearnerState;
 use ganglion_common::env::EnvKind;
 use ganglion_common::nn::{gemm, matmul_flops};
-use ganglion_common::policy::{HeadKind, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
 use ganglion_common::rng::Rng;
 use ganglion_common::rollout::EnvGroup;
 use serde_json::json;
@@ -59,6 +59,7 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
                 kind: pk,
                 k,
                 head: HeadKind::Linear,
+                sharing: HeadSharing::PerJoint,
             };
             let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
                 .map_err(anyhow::Error::msg)?;

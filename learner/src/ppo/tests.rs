@@ -2,7 +2,7 @@
 
 use super::*;
 use ganglion_common::env::EnvKind;
-use ganglion_common::policy::{HeadKind, PolicyKind, PolicySpec};
+use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind, PolicySpec};
 use ganglion_common::rollout::Section;
 
 #[test]
@@ -50,6 +50,7 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
             kind,
             k: 4,
             head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
         };
         let policy =
             Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
@@ -119,6 +120,7 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
         kind: PolicyKind::Individual,
         k: 4,
         head: HeadKind::Linear,
+        sharing: HeadSharing::PerJoint,
     };
     let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
     let cfg = PpoConfig {
