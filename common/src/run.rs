@@ -349,7 +349,7 @@ mod tests {
         check(
             &format!("{RUN}colour = 3\n"),
             Err(
-                ":10: unknown field `colour`, expected one of `env`, `obs`, `robot`, `policy`, `feature_dim`, `head`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
+                ":10: unknown field `colour`, expected one of `env`, `obs`, `robot`, `policy`, `feature_dim`, `head`, `head_sharing`, `steps`, `seed`, `envs`, `actors`, `steps_per_env`, `record`, `rotate_mib`",
             ),
         );
     }

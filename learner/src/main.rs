@@ -254,6 +254,16 @@ enum BenchWhat {
         /// Broadcasts to time.
         #[arg(long, default_value_t = 200)]
         repeats: usize,
+        /// Through iceoryx2's Zenoh link instead, to a child process in another iceoryx2
+        /// domain over TCP loopback: what remote actors see.
+        #[arg(long)]
+        link: bool,
+        /// The actor's end of `--link` (started by it): connect to this endpoint.
+        #[arg(long, hide = true, requires = "link_run")]
+        link_peer: Option<String>,
+        /// The run id the `--link-peer` end subscribes to.
+        #[arg(long, hide = true)]
+        link_run: Option<String>,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
@@ -437,9 +447,16 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
                 BenchWhat::Ipc {
                     floats,
                     repeats,
+                    link,
+                    link_peer,
+                    link_run,
                     json,
                 },
-        } => bench::ipc(floats, repeats, json),
+        } => match (link_peer, link_run) {
+            (Some(at), Some(run)) => bench::ipc_link_peer(&at, &run, floats),
+            _ if link => bench::ipc_link(floats, repeats, json),
+            _ => bench::ipc(floats, repeats, json),
+        },
         Command::Rollout {
             env,
             robot,

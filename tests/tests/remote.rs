@@ -299,3 +299,28 @@ fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
     eprintln!("through the 1 ms proxy: {totals}");
     assert!(same_tensors(&want, &checkpoint(&out)), "{}", stderr(&out));
 }
+
+/// `bench ipc --link` runs its actor's end as a child in another iceoryx2 domain, so every
+/// broadcast it times went through the link.
+#[test]
+fn bench_ipc_link_times_broadcasts_through_the_link() {
+    let p = IoxPrefix::new("bench-link");
+    let out = p
+        .learner()
+        .args([
+            "bench",
+            "ipc",
+            "--link",
+            "--repeats",
+            "5",
+            "--floats",
+            "1000",
+            "--json",
+        ])
+        .output()
+        .expect("bench runs");
+    assert_ok(&out, "bench ipc --link");
+    let j = ganglion_tests::last_json(&out);
+    let median = j["weights_broadcast_us"].as_f64().unwrap_or(f64::NAN);
+    assert!(median > 0.0 && median.is_finite(), "{j}");
+}

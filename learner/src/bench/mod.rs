@@ -1,11 +1,13 @@
 //! `bench`: the speed figures the issues quote, as medians over repeats from one run.
 
 mod ipc;
+mod ipc_link;
 mod policy;
 mod sim;
 mod train;
 
 pub use ipc::ipc;
+pub use ipc_link::{ipc_link, ipc_link_peer};
 pub use policy::policy;
 pub use sim::{SimBench, sim};
 pub use train::train;
