@@ -283,6 +283,7 @@ impl Viewer {
     }
 
     fn run(mut self, rx: Receiver<Frame>) {
+        lowest_priority();
         let mut last = Instant::now();
         while let Ok(frame) = rx.recv() {
             self.interval = last.elapsed();
@@ -412,5 +413,15 @@ impl Viewer {
             self.begin(restart, episode + 1, version);
         }
         true
+    }
+}
+
+/// Gives the calling thread the lowest CPU priority (nice 19; on Linux, nice is per thread), so
+/// the viewer runs on what training leaves idle and never takes a core from it.
+fn lowest_priority() {
+    // SAFETY: gettid and setpriority on this thread only; a failure leaves it as it was.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 19);
     }
 }

@@ -1,10 +1,12 @@
 """A Foxglove WebSocket client (subprotocol foxglove.sdk.v1) for the live-view test.
 
-Usage: live_client.py PORT TIMEOUT_S
+Usage: live_client.py PORT TIMEOUT_S [--stay]
 Connects to ws://127.0.0.1:PORT (retrying while the learner starts), subscribes to /tf and
 /metrics, decodes one message of each (/tf with the protobuf schema the server advertises,
 /metrics as JSON) and prints one JSON line: {"tf": [child frame ids], "metrics": {...}}.
-Exits non-zero if either does not arrive within TIMEOUT_S.
+Exits non-zero if either does not arrive within TIMEOUT_S. With --stay it keeps receiving
+until the server closes or TIMEOUT_S passes (to measure what a connected client costs a run),
+and also prints how many messages arrived on each topic (`counts`).
 """
 
 import asyncio
@@ -26,7 +28,7 @@ def protobuf_class(channel):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
 
 
-async def main(port, timeout):
+async def main(port, timeout, stay):
     deadline = time.time() + timeout
     while True:
         try:
@@ -38,11 +40,11 @@ async def main(port, timeout):
             if time.time() > deadline:
                 sys.exit("no server")
             await asyncio.sleep(0.2)
-    subs, got, sid = {}, {}, 1
-    while time.time() < deadline and len(got) < 2:
+    subs, got, sid, counts = {}, {}, 1, {}
+    while time.time() < deadline and (stay or len(got) < 2):
         try:
             m = await asyncio.wait_for(ws.recv(), max(0.1, deadline - time.time()))
-        except asyncio.TimeoutError:
+        except (asyncio.TimeoutError, websockets.ConnectionClosed):
             break
         if isinstance(m, str):
             j = json.loads(m)
@@ -57,6 +59,8 @@ async def main(port, timeout):
         elif m[0] == 1:
             (s,) = struct.unpack_from("<I", m, 1)
             c = subs.get(s)
+            if c is not None:
+                counts[c["topic"]] = counts.get(c["topic"], 0) + 1
             if c is None or c["topic"] in got:
                 continue
             payload = m[13:]
@@ -66,9 +70,9 @@ async def main(port, timeout):
             else:
                 got["/metrics"] = json.loads(payload)
     await ws.close()
-    print(json.dumps({"tf": got.get("/tf"), "metrics": got.get("/metrics")}))
+    print(json.dumps({"tf": got.get("/tf"), "metrics": got.get("/metrics"), "counts": counts}))
     if len(got) < 2:
         sys.exit(f"within {timeout} s only {sorted(got)} arrived")
 
 
-asyncio.run(main(int(sys.argv[1]), float(sys.argv[2])))
+asyncio.run(main(int(sys.argv[1]), float(sys.argv[2]), "--stay" in sys.argv[3:]))
