@@ -330,3 +330,42 @@ fn pr2_joint_nodes_observe_their_end_point_jacobian_column() {
         }
     }
 }
+
+/// Floor friction stops a robot that slides, whatever its root: MuJoCo stops half_cheetah from
+/// 10 m/s within 3 s. rapier's friction once barely acted on a planar root (slide x, slide z,
+/// hinge y: half_cheetah kept 9.96 m/s after 5 s, and learned to accelerate without end); see
+/// `vendor/PATCHES.md`, patch 4.
+#[test]
+fn a_sliding_robot_stops_on_the_floor_whatever_its_root() {
+    use ganglion_common::env::{EnvKind, EnvSpec, robot_file};
+    let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    for name in ["half_cheetah.xml", "hopper.xml", "walker2d.xml", "ant.xml"] {
+        let path = assets.join(name);
+        let robot = Robot::load(&path).expect("robot loads");
+        let file = robot_file::load(&path).expect("robot file");
+        let env = EnvSpec::with_robot(EnvKind::Locomotion, None, Some(file))
+            .expect("locomotion")
+            .make();
+        let settings = env.sim_settings();
+        let mut init = SimInit {
+            q: robot.rest_q(),
+            ..Default::default()
+        };
+        if robot.articulation.free_base {
+            init.root_vel[0] = 10.0;
+        } else {
+            init.qdot = vec![0.0; robot.hinges.len()];
+            init.qdot[0] = 10.0; // rootx
+        }
+        let mut sim = Sim::new(&robot, settings, &init);
+        for _ in 0..(3.0 / settings.dt) as usize {
+            sim.step();
+        }
+        let vx = if robot.articulation.free_base {
+            sim.root_velocity().0[0]
+        } else {
+            sim.qdot(0)
+        };
+        assert!(vx.abs() < 1.0, "{name}: still {vx} m/s after 3 s from 10 m/s");
+    }
+}
