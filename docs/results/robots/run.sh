@@ -1,8 +1,8 @@
 #!/bin/bash
 # Issue 16 figures: 1M-step runs on ant and half_cheetah, and centipede4 transfer runs.
-cd /work/runs/fig16
-B=/work/runs/fig16/bin/ganglion-learner
-export GANGLION_ACTOR_BIN=/work/runs/fig16/bin/ganglion-actor
+cd /work/runs/fig16b
+B=/work/runs/fig16b/bin/ganglion-learner
+export GANGLION_ACTOR_BIN=/work/runs/fig16b/bin/ganglion-actor
 A=/work/main/common/assets
 run() { # name steps args...
   local name=$1 steps=$2; shift 2
@@ -29,6 +29,6 @@ run half_cheetah-individual-k8 1000000 --robot $A/half_cheetah.xml --policy indi
 run half_cheetah-mlp-k64 1000000 --robot $A/half_cheetah.xml --policy mlp --feature-dim 64 && ev half_cheetah-mlp-k64
 for p in "nervenet-k64:--policy nervenet --feature-dim 64" "individual-pertype-k8:--policy individual --feature-dim 8 --head-sharing per-type"; do
   n=centipede4-${p%%:*}; args=${p#*:}
-  run $n 500000 --robot $A/centipede4.xml $args && for r in centipede4.xml centipede.xml centipede8.xml; do ev $n $r ${r%.xml}; done
+  run $n 300000 --robot $A/centipede4.xml $args && for r in centipede4.xml centipede.xml centipede8.xml; do ev $n $r ${r%.xml}; done
 done
 echo done
