@@ -366,6 +366,9 @@ fn a_sliding_robot_stops_on_the_floor_whatever_its_root() {
         } else {
             sim.qdot(0)
         };
-        assert!(vx.abs() < 1.0, "{name}: still {vx} m/s after 3 s from 10 m/s");
+        assert!(
+            vx.abs() < 1.0,
+            "{name}: still {vx} m/s after 3 s from 10 m/s"
+        );
     }
 }
