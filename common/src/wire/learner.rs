@@ -236,26 +236,16 @@ impl Heartbeat {
             stopping: AtomicBool::new(false),
             quit: AtomicBool::new(false),
         });
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (run, flags) = (run.to_string(), shared.clone());
-        let thread = std::thread::Builder::new()
-            .name("heartbeat".into())
-            .spawn(move || beat(&run, limits, &flags, ready_tx))
-            .map_err(|e| WireError::Iox {
-                what: "heartbeat thread".into(),
-                detail: e.to_string(),
-            })?;
         // Its node and notifier exist before any actor looks for them.
-        match ready_rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(e),
-            Err(_) => {
-                return Err(WireError::Iox {
-                    what: "heartbeat thread".into(),
-                    detail: "died while starting".into(),
-                });
-            }
-        }
+        let thread = super::spawn_when_ready(
+            "heartbeat",
+            |detail| WireError::Iox {
+                what: "heartbeat thread".into(),
+                detail,
+            },
+            move |ready| beat(&run, limits, &flags, ready),
+        )?;
         Ok(Heartbeat {
             shared,
             thread: Some(thread),

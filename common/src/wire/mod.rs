@@ -128,6 +128,25 @@ pub enum WireError {
     LearnerGone(f64),
 }
 
+/// Starts thread `name` running `body`, and waits until `body` reports through its sender that
+/// it is ready (or failed). `error` makes a [`WireError`] from a detail line.
+fn spawn_when_ready(
+    name: &str,
+    error: impl Fn(String) -> WireError,
+    body: impl FnOnce(std::sync::mpsc::Sender<Result<(), WireError>>) + Send + 'static,
+) -> Result<std::thread::JoinHandle<()>, WireError> {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let thread = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || body(ready_tx))
+        .map_err(|e| error(e.to_string()))?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(thread),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(error("died while starting".into())),
+    }
+}
+
 fn iox<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> WireError + '_ {
     move |e| WireError::Iox {
         what: what.to_string(),

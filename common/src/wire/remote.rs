@@ -171,7 +171,6 @@ impl Bridge {
         let gate = Arc::new(Mutex::new(()));
         let quit = Arc::new(AtomicBool::new(false));
         let zcfg = zenoh_config(endpoint, side)?;
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let t = LinkThread {
             scope: scope.clone(),
             gate: gate.clone(),
@@ -183,23 +182,14 @@ impl Bridge {
             ),
             fault: LinkFault::from_env()?,
         };
-        let thread = std::thread::Builder::new()
-            .name("link".into())
-            .spawn(move || t.run(zcfg, extra, ready_tx))
-            .map_err(|e| WireError::Link {
+        let thread = super::spawn_when_ready(
+            "link",
+            |detail| WireError::Link {
                 what: "link thread".into(),
-                detail: e.to_string(),
-            })?;
-        match ready_rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(e),
-            Err(_) => {
-                return Err(WireError::Link {
-                    what: "link thread".into(),
-                    detail: "died while starting".into(),
-                });
-            }
-        }
+                detail,
+            },
+            move |ready| t.run(zcfg, extra, ready),
+        )?;
         Ok(Bridge {
             scope,
             gate,
