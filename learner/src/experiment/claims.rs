@@ -93,6 +93,35 @@ pub fn section(by: &By, task: Task) -> String {
             verdict.word()
         );
     }
+    s.push_str(&same_k(by, task));
+    s
+}
+
+/// Beside the verdicts: each opponent against individual at the same k, the comparison the
+/// paper's figures draw. It was added after the pr2 grid's results were seen, so the report
+/// says it decides no claim.
+fn same_k(by: &By, task: Task) -> String {
+    let d = decimals(task);
+    let val = |v: &str, k: u64| cell(by, v, k).map(|rs| values(rs, task));
+    let lines: Vec<String> = ks(by)
+        .into_iter()
+        .flat_map(|k| {
+            ["nervenet", "mlp"].into_iter().filter_map(move |v| {
+                let (theirs, mine) = (val(v, k)?, val("individual", k)?);
+                Some(judged((v, k, &theirs), ("individual", k, &mine), task, d).1)
+            })
+        })
+        .collect();
+    if lines.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\n### Beside the verdicts: nervenet and mlp against individual at the same k\n\n\
+Added after the first grid's results were seen, so it decides no claim; same rule and margin.\n\n",
+    );
+    for l in lines {
+        let _ = writeln!(s, "- {l}.");
+    }
     s
 }
 
@@ -333,6 +362,30 @@ mod tests {
         assert_eq!(c1(tight, tight), Verdict::DoesNotHold);
         assert_eq!(c1(far, far), Verdict::DoesNotHold);
         assert_eq!(c1(wide, tight), Verdict::Inconclusive);
+    }
+
+    #[test]
+    fn the_same_k_comparison_names_the_worse_opponent() {
+        let tight = [0.010, 0.0101, 0.0099];
+        let far = [0.040, 0.041, 0.039];
+        let runs = sweep(&[
+            ("nervenet", 2, far),
+            ("individual", 2, tight),
+            ("mlp", 2, tight),
+        ]);
+        let mut by: By = BTreeMap::new();
+        for r in &runs {
+            by.entry((r.variant.clone(), r.k)).or_default().push(r);
+        }
+        let s = same_k(&by, Task::of("pr2"));
+        assert!(s.contains("decides no claim"), "{s}");
+        assert!(
+            s.contains("- nervenet k=2 (") && s.contains(") is worse than individual k=2 ("),
+            "{s}"
+        );
+        assert!(s.contains("- mlp k=2 ("), "{s}");
+        assert!(s.contains(") is not worse than individual k=2 ("), "{s}");
+        assert!(same_k(&BTreeMap::new(), Task::of("pr2")).is_empty());
     }
 
     #[test]
