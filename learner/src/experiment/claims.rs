@@ -54,6 +54,11 @@ fn cell<'a>(by: &'a By, v: &str, k: u64) -> Option<&'a [&'a RunResult]> {
     by.get(&(v.to_string(), k)).map(Vec::as_slice)
 }
 
+/// The final metric of every seed of one (variant, k) cell.
+fn cell_values(by: &By, v: &str, k: u64, task: Task) -> Option<Vec<f64>> {
+    cell(by, v, k).map(|rs| values(rs, task))
+}
+
 /// "nervenet k=2 (0.041 ± 0.010) is worse than nervenet k=64 (0.010 ± 0.002; p = 0.003)".
 fn judged(
     x: (&str, u64, &[f64]),
@@ -87,9 +92,14 @@ fn judged(
 pub fn section(by: &By, task: Task) -> String {
     let mut s = String::from("## The paper's claims on our numbers\n\n");
     for (name, verdict, why, figure) in claims(by, task) {
+        let why = if why.is_empty() {
+            String::new()
+        } else {
+            format!(" {why}.")
+        };
         let _ = writeln!(
             s,
-            "- **{name}**: {}. {why}. Shown by {figure}.",
+            "- **{name}**: {}.{why} Shown by {figure}.",
             verdict.word()
         );
     }
@@ -102,7 +112,7 @@ pub fn section(by: &By, task: Task) -> String {
 /// says it decides no claim.
 fn same_k(by: &By, task: Task) -> String {
     let d = decimals(task);
-    let val = |v: &str, k: u64| cell(by, v, k).map(|rs| values(rs, task));
+    let val = |v: &str, k: u64| cell_values(by, v, k, task);
     let lines: Vec<String> = ks(by)
         .into_iter()
         .flat_map(|k| {
@@ -134,7 +144,7 @@ pub fn claims(by: &By, task: Task) -> Vec<Claim> {
         ks.last().copied().unwrap_or(0),
     );
     let d = decimals(task);
-    let val = |v: &str, k: u64| cell(by, v, k).map(|rs| values(rs, task));
+    let val = |v: &str, k: u64| cell_values(by, v, k, task);
     let mut out = Vec::new();
     // C1.
     let c1 = "C1 NerveNet degrades at low k while the method does not";
@@ -208,7 +218,7 @@ pub fn claims(by: &By, task: Task) -> Vec<Claim> {
 fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
     let (c3, c4) = ("C3 Far fewer parameters", "C4 Trains faster");
     let fig = "the paper's table above";
-    let Some(top) = cell(by, "individual", kmax).map(|rs| values(rs, task)) else {
+    let Some(top) = cell_values(by, "individual", kmax, task) else {
         let needs = format!("individual at k={kmax}");
         return vec![
             (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
@@ -319,6 +329,7 @@ fn faster(
 mod tests {
     use super::*;
     use crate::experiment::record::sample;
+    use crate::experiment::report::by_cell;
     use std::collections::BTreeMap;
 
     /// Three seeds of each (variant, k, distances), all 60 s.
@@ -334,11 +345,7 @@ mod tests {
     }
 
     fn verdicts(runs: &[RunResult]) -> Vec<Verdict> {
-        let mut by: By = BTreeMap::new();
-        for r in runs {
-            by.entry((r.variant.clone(), r.k)).or_default().push(r);
-        }
-        claims(&by, Task::of("pr2"))
+        claims(&by_cell(runs), Task::of("pr2"))
             .into_iter()
             .map(|c| c.1)
             .collect()
@@ -373,11 +380,7 @@ mod tests {
             ("individual", 2, tight),
             ("mlp", 2, tight),
         ]);
-        let mut by: By = BTreeMap::new();
-        for r in &runs {
-            by.entry((r.variant.clone(), r.k)).or_default().push(r);
-        }
-        let s = same_k(&by, Task::of("pr2"));
+        let s = same_k(&by_cell(&runs), Task::of("pr2"));
         assert!(s.contains("decides no claim"), "{s}");
         assert!(
             s.contains("- nervenet k=2 (") && s.contains(") is worse than individual k=2 ("),
@@ -386,6 +389,20 @@ mod tests {
         assert!(s.contains("- mlp k=2 ("), "{s}");
         assert!(s.contains(") is not worse than individual k=2 ("), "{s}");
         assert!(same_k(&BTreeMap::new(), Task::of("pr2")).is_empty());
+    }
+
+    #[test]
+    fn a_claim_not_tested_reads_as_one_sentence() {
+        let tight = [0.010, 0.0101, 0.0099];
+        let runs = sweep(&[("nervenet", 64, tight), ("individual", 64, tight)]);
+        let s = section(&by_cell(&runs), Task::of("pr2"));
+        assert!(
+            s.contains(
+                "**not tested** (needs individual and individual-mlp-head at one k). Shown by"
+            ),
+            "{s}"
+        );
+        assert!(!s.contains(". ."), "{s}");
     }
 
     #[test]

@@ -90,15 +90,21 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
 /// The finished runs of each (variant, k).
 pub type By<'a> = BTreeMap<(String, u64), Vec<&'a RunResult>>;
 
+/// Groups runs by (variant, k), in the order given.
+pub fn by_cell<'a>(runs: impl IntoIterator<Item = &'a RunResult>) -> By<'a> {
+    let mut by: By = BTreeMap::new();
+    for r in runs {
+        by.entry((r.variant.clone(), r.k)).or_default().push(r);
+    }
+    by
+}
+
 pub fn report(dir: &Path) -> anyhow::Result<()> {
     let (sweep, rows) = load(dir)?;
     anyhow::ensure!(!rows.is_empty(), "{}: no finished runs yet", dir.display());
     let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
     let task = Task::of(&env);
-    let mut by: By = BTreeMap::new();
-    for Row { r, .. } in &rows {
-        by.entry((r.variant.clone(), r.k)).or_default().push(r);
-    }
+    let by = by_cell(rows.iter().map(|row| &row.r));
     write(dir, "results.csv", &results_csv(&rows, task.mkey))?;
     write(dir, "summary.csv", &summary_csv(&by, task.mkey))?;
     let curves = super::figures::curves(&rows);

@@ -86,7 +86,7 @@ pub fn header(sweep: &Value, by: &By) -> String {
     };
     let _ = writeln!(
         s,
-        "- machine: {}\n- command(s): {}\n- task {}, observation set `{}`; {} steps per run; dims {}; variants {}; seeds 1 to {}; {} actors; eval: {} fresh episodes, seed 12345",
+        "- machine: {}\n- command(s): {}\n- task {}, observation set `{}`; {} steps per run; dims {}; variants {}; {}; {} actors; eval: {} fresh episodes, seed 12345",
         sweep["machine"].as_str().unwrap_or("?"),
         commands(sweep),
         sweep["env"].as_str().unwrap_or("?"),
@@ -94,7 +94,7 @@ pub fn header(sweep: &Value, by: &By) -> String {
         sweep["steps"],
         sweep["dims"],
         super::sweep::sweep_variants(sweep).join(", "),
-        sweep["seeds"],
+        seeds_per_cell(sweep, by),
         sweep["actors"],
         sweep["eval_episodes"]
     );
@@ -126,6 +126,18 @@ fn commands(sweep: &Value) -> String {
 }
 
 /// "- runs: n of m finished", naming the sweep's planned runs that have no result yet.
+/// "3 seeds per cell", or "3 to 5 seeds per cell" when some cells have more seeds.
+fn seeds_per_cell(sweep: &Value, by: &By) -> String {
+    let counts = by.values().map(Vec::len);
+    match (counts.clone().min(), counts.max()) {
+        (Some(lo), Some(hi)) if lo == hi => format!("{lo} seeds per cell"),
+        (Some(lo), Some(hi)) => {
+            format!("{lo} to {hi} seeds per cell (the tables give each cell's count)")
+        }
+        _ => format!("seeds 1 to {} planned", sweep["seeds"]),
+    }
+}
+
 fn completeness(sweep: &Value, by: &By) -> String {
     let planned = super::sweep::planned_runs(sweep);
     let done: std::collections::HashSet<&str> =
@@ -341,4 +353,32 @@ pub fn revisions(by: &By) -> String {
     }
     s.push('\n');
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::record::sample;
+    use crate::experiment::report::by_cell;
+    use std::collections::BTreeMap;
+
+    #[test]
+    fn the_header_counts_the_seeds_each_cell_has() {
+        let runs: Vec<RunResult> = (1..=5)
+            .map(|s| sample("mlp", 64, s, 0.01, 60.0))
+            .chain((1..=3).map(|s| sample("individual", 16, s, 0.01, 60.0)))
+            .collect();
+        let mut by = by_cell(&runs);
+        let sweep = serde_json::json!({"seeds": 5});
+        assert_eq!(
+            seeds_per_cell(&sweep, &by),
+            "3 to 5 seeds per cell (the tables give each cell's count)"
+        );
+        by.remove(&("mlp".to_string(), 64));
+        assert_eq!(seeds_per_cell(&sweep, &by), "3 seeds per cell");
+        assert_eq!(
+            seeds_per_cell(&sweep, &BTreeMap::new()),
+            "seeds 1 to 5 planned"
+        );
+    }
 }
