@@ -174,7 +174,8 @@ fn recorded_revisions(out: &Path, sweep: Option<&Value>) -> anyhow::Result<Vec<(
 
 /// The unfinished runs and, once some run has finished, an estimate of the time they need:
 /// each is priced at the mean wall time of the finished runs of its variant and k, else of its
-/// variant, else of all (a graph net at k=64 costs ten times an MLP).
+/// variant, else of all (a graph net at k=64 costs ten times an MLP, so the last is flagged
+/// as rough).
 fn time_left(out: &Path, all: &[Run]) -> (usize, String) {
     let wall = |r: &Run| {
         read_json::<RunResult>(&out.join("runs").join(&r.name).join("result.json"))
@@ -197,15 +198,27 @@ fn time_left(out: &Path, all: &[Run]) -> (usize, String) {
     if done.is_empty() {
         return (todo.len(), String::new());
     }
+    let mut rough = false;
     let secs: f64 = todo
         .iter()
         .filter_map(|(t, _)| {
             mean(&|r| r.variant == t.variant && r.k == t.k)
                 .or_else(|| mean(&|r| r.variant == t.variant))
-                .or_else(|| mean(&|_| true))
+                .or_else(|| {
+                    rough = true;
+                    mean(&|_| true)
+                })
         })
         .sum();
-    (todo.len(), format!(", about {:.0} min left", secs / 60.0))
+    let hedge = if rough {
+        ", a rough figure until every variant has finished a run"
+    } else {
+        ""
+    };
+    (
+        todo.len(),
+        format!(", about {:.0} min left{hedge}", secs / 60.0),
+    )
 }
 
 #[cfg(test)]
@@ -233,6 +246,14 @@ mod tests {
         assert_eq!(
             time_left(&out, &all),
             (1, ", about 10 min left".to_string())
+        );
+        // Before any nervenet run has finished, it is priced at the mean of all, and says so.
+        let _ = std::fs::remove_dir_all(out.join("runs").join("nervenet-k64-s1"));
+        let (n, eta) = time_left(&out, &all);
+        assert_eq!(n, 2);
+        assert!(
+            eta.ends_with("until every variant has finished a run"),
+            "{eta}"
         );
         let _ = std::fs::remove_dir_all(&out);
     }
