@@ -125,7 +125,6 @@ fn commands(sweep: &Value) -> String {
         .join(", then ")
 }
 
-/// "- runs: n of m finished", naming the sweep's planned runs that have no result yet.
 /// "3 seeds per cell", or "3 to 5 seeds per cell" when some cells have more seeds.
 fn seeds_per_cell(sweep: &Value, by: &By) -> String {
     let counts = by.values().map(Vec::len);
@@ -138,6 +137,7 @@ fn seeds_per_cell(sweep: &Value, by: &By) -> String {
     }
 }
 
+/// "- runs: n of m finished", naming the sweep's planned runs that have no result yet.
 fn completeness(sweep: &Value, by: &By) -> String {
     let planned = super::sweep::planned_runs(sweep);
     let done: std::collections::HashSet<&str> =
