@@ -129,6 +129,7 @@ fn commands(sweep: &Value) -> String {
 fn seeds_per_cell(sweep: &Value, by: &By) -> String {
     let counts = by.values().map(Vec::len);
     match (counts.clone().min(), counts.max()) {
+        (Some(1), Some(1)) => "1 seed per cell".to_string(),
         (Some(lo), Some(hi)) if lo == hi => format!("{lo} seeds per cell"),
         (Some(lo), Some(hi)) => {
             format!("{lo} to {hi} seeds per cell (the tables give each cell's count)")
@@ -376,6 +377,8 @@ mod tests {
         );
         by.remove(&("mlp".to_string(), 64));
         assert_eq!(seeds_per_cell(&sweep, &by), "3 seeds per cell");
+        let one = by_cell(&runs[..1]);
+        assert_eq!(seeds_per_cell(&sweep, &one), "1 seed per cell");
         assert_eq!(
             seeds_per_cell(&sweep, &BTreeMap::new()),
             "seeds 1 to 5 planned"
