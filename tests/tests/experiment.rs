@@ -110,6 +110,7 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
         "steps",
         "revision",
         "others_share",
+        "timed",
         "metric",
     ] {
         assert!(
@@ -182,6 +183,41 @@ fn a_killed_mini_sweep_resumes_without_repeating_finished_runs_and_reports() {
     assert_eq!(
         std::fs::read_to_string(out.join("report.md")).expect("rebuilt"),
         report
+    );
+    // `timing-exclusions.toml` takes a run's times out and says why; a name that is no
+    // finished run is one clear error naming the file.
+    let exclusions = out.join("timing-exclusions.toml");
+    let report_with = |runs: &str| {
+        let why = "why = \"a slower host\"";
+        std::fs::write(
+            &exclusions,
+            format!("[[exclude]]\n{why}\nruns = [{runs}]\n"),
+        )
+        .expect("write");
+        p.learner()
+            .arg("report")
+            .arg(&out)
+            .output()
+            .expect("starts")
+    };
+    assert_ok(&report_with("\"mlp-k2-s1\""), "report with an exclusion");
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    assert!(
+        report.contains("1 more listed in `timing-exclusions.toml`** (mlp-k2-s1: a slower host)"),
+        "{report}"
+    );
+    let results = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    let row = results
+        .lines()
+        .find(|l| l.starts_with("mlp-k2-s1,"))
+        .expect("row");
+    assert!(row.contains(",false,"), "{row}");
+    let typo = report_with("\"mlp-k2-s9\"");
+    assert!(!typo.status.success());
+    let err = String::from_utf8_lossy(&typo.stderr);
+    assert!(
+        err.contains("timing-exclusions.toml: run `mlp-k2-s9`"),
+        "{err}"
     );
 }
 

@@ -4,7 +4,8 @@
 use super::record::RunResult;
 use super::report::{By, Task};
 use super::stats::{Better, Comparison, compare, summary, welch};
-use super::tables::{decimals, ks, minutes, pm, values};
+use super::tables::{decimals, ks, pm, values};
+use super::timing::minutes;
 use std::fmt::Write as _;
 
 /// A claim's verdict.

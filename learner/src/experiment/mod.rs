@@ -23,6 +23,7 @@ mod runner;
 mod stats;
 mod sweep;
 mod tables;
+mod timing;
 
 pub use report::report;
 

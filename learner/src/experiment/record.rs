@@ -88,6 +88,10 @@ pub struct RunResult {
     /// ran different ones (`--allow-revision`); absent in results from before it was recorded.
     #[serde(default)]
     pub revision: Option<String>,
+    /// Why the sweep's `timing-exclusions.toml` leaves this run's times out; set by the report
+    /// when it loads the runs, never stored in `result.json`.
+    #[serde(skip)]
+    pub untimed: Option<String>,
     pub train: TrainSummary,
     pub eval: EvalSummary,
     pub params: ParamCounts,
@@ -172,6 +176,7 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
         others_share: Some(0.0),
         starts: 1,
         revision: Some("abc".into()),
+        untimed: None,
         train: TrainSummary {
             steps: 1_000_000,
             iterations: 489,

@@ -45,6 +45,7 @@ pub struct Row {
 }
 
 /// The finished runs under `dir/runs/`, by name: every `runs/<name>/result.json`.
+/// Their `untimed` is unset: the sweep's timing exclusions are the report's business.
 pub fn finished(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
     Ok(result_paths(dir)?
         .into_iter()
@@ -69,9 +70,12 @@ fn result_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(names)
 }
 
+/// The sweep's record and its finished runs, with the runs that `timing-exclusions.toml` lists
+/// marked untimed.
 fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
     let sweep: Value = read_json(&dir.join("sweep.json"))?
         .with_context(|| format!("{}: not a sweep folder (no sweep.json)", dir.display()))?;
+    let exclusions = super::timing::Exclusions::read(dir)?;
     let mut rows = Vec::new();
     for run in result_paths(dir)? {
         let Some(r) = read_json::<RunResult>(&run.join("result.json"))? else {
@@ -84,6 +88,7 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
             .collect();
         rows.push(Row { r, curve });
     }
+    exclusions.apply(rows.iter_mut().map(|row| &mut row.r).collect(), dir)?;
     Ok((sweep, rows))
 }
 
@@ -136,15 +141,16 @@ fn cell(x: Option<f64>) -> String {
         .map_or(String::new(), |x| format!("{x}"))
 }
 
+/// One row per run; `timed` says whether its times count (`timing::quiet`).
 fn results_csv(rows: &[Row], mkey: &str) -> String {
     let mut csv = String::from(
-        "name,variant,obs,k,seed,steps,revision,wall_s,cpu_s,others_share,policy_total,total,encoder,propagation,heads,log_std,value,mean_return,metric\n",
+        "name,variant,obs,k,seed,steps,revision,wall_s,cpu_s,others_share,timed,policy_total,total,encoder,propagation,heads,log_std,value,mean_return,metric\n",
     );
     for Row { r, .. } in rows {
         let p = &r.params;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
             r.name,
             r.variant,
             r.obs(),
@@ -155,6 +161,7 @@ fn results_csv(rows: &[Row], mkey: &str) -> String {
             r.wall_s,
             r.cpu_s,
             cell(r.others_share),
+            super::timing::quiet(r),
             p.policy_total,
             p.total,
             p.encoder,

@@ -212,6 +212,7 @@ pub fn one_run(s: &Setup, run: &Run, out: &Path) -> anyhow::Result<()> {
         others_share: time.others_share(),
         starts: time.starts,
         revision: Some(time.revisions.join("+")),
+        untimed: None,
         train: trained,
         eval,
         params,

@@ -5,11 +5,9 @@ use super::preset::VARIANTS;
 use super::record::RunResult;
 use super::report::{By, Task};
 use super::stats::{Summary, summary};
+use super::timing::{BUSY_SHARE, left_out, minutes};
 use serde_json::Value;
 use std::fmt::Write as _;
-
-/// Runs whose machine was busier than this with other processes are left out of the times.
-pub const BUSY_SHARE: f64 = 0.10;
 
 /// The paper's 1M-step training times in minutes (Tables 1 and 2): nervenet, mlp, ours.
 fn paper_minutes(env: &str, variant: &str) -> Option<f64> {
@@ -259,29 +257,11 @@ fn per_seed(by: &By, task: Task) -> String {
     s
 }
 
-/// Whether a run's times count: other processes used under [`BUSY_SHARE`] of the machine.
-pub fn quiet(r: &RunResult) -> bool {
-    r.others_share.is_some_and(|x| x < BUSY_SHARE)
-}
-
-/// Minutes per 1M steps of each quiet run of `rs`, by `secs`.
-pub fn minutes(rs: &[&RunResult], secs: fn(&RunResult) -> f64) -> Vec<f64> {
-    rs.iter()
-        .filter(|r| quiet(r))
-        .map(|r| secs(r) * 1e6 / (r.steps.max(1) as f64) / 60.0)
-        .collect()
-}
-
 /// Tables 1 and 2: parameters by component beside the reference counts, wall and CPU minutes
 /// per 1M steps beside the paper's, and the result, each with its 95 % interval.
 pub fn paper_table(env: &str, by: &By, task: Task) -> String {
     let mut s = String::new();
-    let all: Vec<&&RunResult> = by.values().flatten().collect();
-    let busy = all
-        .iter()
-        .filter(|r| r.others_share.is_some_and(|x| x >= BUSY_SHARE))
-        .count();
-    let unmeasured = all.iter().filter(|r| r.others_share.is_none()).count();
+    let all: Vec<&RunResult> = by.values().flatten().copied().collect();
     let _ = writeln!(s, "## The paper's table: parameters, time and result\n");
     let _ = writeln!(
         s,
@@ -289,9 +269,10 @@ pub fn paper_table(env: &str, by: &By, task: Task) -> String {
     );
     let _ = writeln!(
         s,
-        "Times are minutes per 1M env steps (mean ± 95 % interval over seeds) of `train` alone, learner and actors, and use only the runs during which other processes used under {:.0} % of the machine's CPU (`/proc/stat`): **{busy} of {} runs excluded as busy, {unmeasured} more unmeasured** (from before the measurement, or without `/proc/stat`).\n",
+        "Times are minutes per 1M env steps (mean ± 95 % interval over seeds) of `train` alone, learner and actors, and use only the runs during which other processes used under {:.0} % of the machine's CPU (`/proc/stat`) and that `{}` does not list: {}.\n",
         100.0 * BUSY_SHARE,
-        all.len()
+        super::timing::EXCLUSIONS_FILE,
+        left_out(&all)
     );
     let d = decimals(task);
     let _ = writeln!(
@@ -304,7 +285,7 @@ pub fn paper_table(env: &str, by: &By, task: Task) -> String {
         let time = |secs: fn(&RunResult) -> f64| {
             let xs = minutes(rs, secs);
             if xs.is_empty() {
-                "— (busy)".to_string()
+                "— (none timed)".to_string()
             } else {
                 pm(&summary(&xs), 1)
             }
