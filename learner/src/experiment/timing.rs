@@ -48,8 +48,8 @@ impl Exclusions {
             Err(e) => anyhow::bail!("cannot read {}: {e}", path.display()),
         };
         toml::from_str(&text).map_err(|e| {
-            let first = e.message().lines().next().unwrap_or("invalid").to_string();
-            anyhow::anyhow!("{}: {first}", path.display())
+            let label = path.display().to_string();
+            anyhow::anyhow!("{}", ganglion_common::run::toml_error(&label, &text, &e))
         })
     }
 
