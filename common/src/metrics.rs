@@ -34,6 +34,10 @@ pub struct MetricsRow {
     pub entropy: f64,
     #[serde(rename = "diag/approx_kl")]
     pub approx_kl: f64,
+    /// The analytic KL(old ‖ new) over the whole batch after the last epoch (what the
+    /// `adaptive` lr schedule reads); absent in files from before it was logged.
+    #[serde(rename = "diag/kl_batch", default)]
+    pub kl_batch: Option<f64>,
     #[serde(rename = "diag/clip_frac")]
     pub clip_frac: f64,
     #[serde(rename = "diag/explained_var")]
@@ -202,6 +206,9 @@ impl TrainSummary {
 pub struct EvalSummary {
     pub checkpoint: PathBuf,
     pub episodes: usize,
+    /// The evaluation's seed (`eval --seed`); absent in summaries from before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
     pub mean_return: f64,
     /// Population standard deviation of the episodes' returns.
     pub std_return: f64,

@@ -21,8 +21,17 @@ pub struct PpoConfig {
     pub minibatches: usize,
     /// Adam learning rate at the start (default 3e-4; (0, 1]).
     pub lr: f64,
-    /// Decay the learning rate linearly to 0 over the run (default true).
-    pub anneal_lr: bool,
+    /// How the learning rate moves over the run: `linear` (to 0 at the end, the default),
+    /// `adaptive` (NerveNet's rule on the batch KL, see [`LrSchedule`]) or `constant`. Always
+    /// `Some` once read ([`PpoConfig::check`] folds an old file's `anneal_lr` into it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr_schedule: Option<LrSchedule>,
+    /// The KL(old ‖ new) per iteration that `adaptive` steers to (default 0.01; (0, 1]).
+    /// Checked under every schedule.
+    pub target_kl: f64,
+    /// Old files' switch, read and never written: `true` is `linear`, `false` `constant`.
+    #[serde(default, skip_serializing)]
+    pub anneal_lr: Option<bool>,
     /// Discount γ (default 0.99; [0, 1]).
     pub gamma: f64,
     /// GAE λ (default 0.95; [0, 1]).
@@ -61,6 +70,54 @@ pub struct PpoConfig {
     pub collect_threads: usize,
 }
 
+/// How the learning rate moves over a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// `lr · (1 − (i − 1)/n)` at iteration i of n (CleanRL's annealing).
+    Linear,
+    /// NerveNet's `update_adaptive_hyperparams`: after each update, the analytic KL(old ‖ new)
+    /// over the whole batch; above 2 × `target_kl` the lr halves, below 0.5 × `target_kl` it
+    /// grows by 1.5, and it stays within [3e-10, 1e-2]. The lr in force is learner state.
+    Adaptive,
+    /// `lr` throughout.
+    Constant,
+}
+
+impl LrSchedule {
+    pub fn name(self) -> &'static str {
+        match self {
+            LrSchedule::Linear => "linear",
+            LrSchedule::Adaptive => "adaptive",
+            LrSchedule::Constant => "constant",
+        }
+    }
+
+    /// The schedule an old file's `anneal_lr` meant.
+    fn of_anneal(anneal: bool) -> Self {
+        if anneal {
+            LrSchedule::Linear
+        } else {
+            LrSchedule::Constant
+        }
+    }
+}
+
+/// NerveNet's adaptive rule: the lr of the next iteration after one whose batch KL was `kl`.
+/// A NaN KL (every minibatch skipped) leaves the lr as it is.
+pub fn adapt_lr(lr: f64, kl: f64, target_kl: f64) -> f64 {
+    const LOWEST: f64 = 3e-10;
+    const HIGHEST: f64 = 1e-2;
+    let next = if kl > 2.0 * target_kl {
+        lr / 2.0
+    } else if kl < 0.5 * target_kl {
+        lr * 1.5
+    } else {
+        lr
+    };
+    next.clamp(LOWEST, HIGHEST)
+}
+
 /// The valid range of each numeric knob of [`PpoConfig`].
 pub mod ranges {
     use ganglion_common::knob::Range;
@@ -69,6 +126,7 @@ pub mod ranges {
     pub const EPOCHS: Range<usize> = Range::closed(1, 1000);
     pub const MINIBATCHES: Range<usize> = Range::closed(1, 1 << 16);
     pub const LR: Range<f64> = Range::open_closed(0.0, 1.0);
+    pub const TARGET_KL: Range<f64> = Range::open_closed(0.0, 1.0);
     pub const GAMMA: Range<f64> = Range::closed(0.0, 1.0);
     pub const GAE_LAMBDA: Range<f64> = Range::closed(0.0, 1.0);
     pub const CLIP: Range<f64> = Range::open_closed(0.0, 1.0);
@@ -91,7 +149,9 @@ impl Default for PpoConfig {
             epochs: 10,
             minibatches: 32,
             lr: 3e-4,
-            anneal_lr: true,
+            lr_schedule: Some(LrSchedule::Linear),
+            target_kl: 0.01,
+            anneal_lr: None,
             gamma: 0.99,
             gae_lambda: 0.95,
             clip: 0.2,
@@ -115,11 +175,50 @@ impl PpoConfig {
     /// Reads a bare TOML table of overrides; unknown keys and values out of range are errors
     /// that name the file and the key.
     pub fn from_toml(text: &str, label: &str) -> anyhow::Result<Self> {
-        let cfg: PpoConfig =
+        let mut cfg: PpoConfig =
             toml::from_str(text).map_err(|e| anyhow::anyhow!(toml_error(label, text, &e)))?;
-        cfg.validate()
-            .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
+        cfg.check().map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
         Ok(cfg)
+    }
+
+    /// What every reader of a PPO table calls: folds an old file's `anneal_lr` into
+    /// `lr_schedule` (refusing a file whose two keys disagree), then [`PpoConfig::validate`].
+    pub fn check(&mut self) -> Result<(), KnobError> {
+        if let Some(anneal) = self.anneal_lr.take() {
+            let old = LrSchedule::of_anneal(anneal);
+            match self.lr_schedule {
+                Some(s) if s != old => {
+                    return Err(KnobError::invalid(
+                        "lr_schedule",
+                        format!("{:?}", s.name()),
+                        format!(
+                            "disagrees with anneal_lr = {anneal} (which means {:?}); give lr_schedule alone",
+                            old.name()
+                        ),
+                    ));
+                }
+                _ => self.lr_schedule = Some(old),
+            }
+        }
+        self.lr_schedule.get_or_insert(LrSchedule::Linear);
+        self.validate()
+    }
+
+    /// The schedule in force (`linear` for a table that names none).
+    pub fn schedule(&self) -> LrSchedule {
+        self.lr_schedule
+            .or(self.anneal_lr.map(LrSchedule::of_anneal))
+            .unwrap_or(LrSchedule::Linear)
+    }
+
+    /// The lr of iteration `it` (from 1) of `iterations` under a schedule that depends on the
+    /// iteration alone; `adaptive` gives the lr it is handed, `in_force`.
+    pub fn lr_at(&self, it: u64, iterations: u64, in_force: f64) -> f64 {
+        match self.schedule() {
+            LrSchedule::Linear => self.lr * (1.0 - (it - 1) as f64 / iterations as f64),
+            LrSchedule::Constant => self.lr,
+            LrSchedule::Adaptive => in_force,
+        }
     }
 
     /// Checks every knob against its range, and minibatches against steps_per_iter.
@@ -136,6 +235,7 @@ impl PpoConfig {
             ));
         }
         LR.check("lr", self.lr)?;
+        TARGET_KL.check("target_kl", self.target_kl)?;
         GAMMA.check("gamma", self.gamma)?;
         GAE_LAMBDA.check("gae_lambda", self.gae_lambda)?;
         CLIP.check("clip", self.clip)?;
@@ -334,6 +434,103 @@ mod tests {
             PpoConfig::from_toml(&default, "c.toml").expect("reads back"),
             PpoConfig::default()
         );
+    }
+
+    #[test]
+    fn an_old_anneal_lr_reads_as_its_schedule_and_is_never_written() {
+        for (text, want) in [
+            ("anneal_lr = true\n", LrSchedule::Linear),
+            ("anneal_lr = false\n", LrSchedule::Constant),
+            (
+                "anneal_lr = false\nlr_schedule = \"constant\"\n",
+                LrSchedule::Constant,
+            ),
+            ("lr_schedule = \"adaptive\"\n", LrSchedule::Adaptive),
+            ("", LrSchedule::Linear),
+        ] {
+            let cfg = PpoConfig::from_toml(text, "c.toml").expect(text);
+            assert_eq!(
+                (cfg.lr_schedule, cfg.anneal_lr),
+                (Some(want), None),
+                "{text}"
+            );
+            let written = toml::to_string(&cfg).expect("serialises");
+            assert!(!written.contains("anneal_lr"), "{written}");
+            assert!(
+                written.contains(&format!("lr_schedule = \"{}\"", want.name())),
+                "{written}"
+            );
+        }
+        // An old file's config repeats the defaults it ran with.
+        assert_eq!(
+            PpoConfig::from_toml("anneal_lr = true\n", "c.toml").expect("old"),
+            PpoConfig::default()
+        );
+    }
+
+    #[test]
+    fn a_schedule_that_contradicts_anneal_lr_or_a_bad_target_kl_is_refused() {
+        check(
+            "anneal_lr = true\nlr_schedule = \"adaptive\"",
+            Err(
+                "c.toml: lr_schedule = \"adaptive\": disagrees with anneal_lr = true (which means \"linear\"); give lr_schedule alone",
+            ),
+        );
+        check(
+            "lr_schedule = \"cosine\"",
+            Err(
+                "c.toml:1: lr_schedule: unknown variant `cosine`, expected one of `linear`, `adaptive`, `constant`",
+            ),
+        );
+        // Checked under every schedule, so a typo cannot wait for the day it is used.
+        check(
+            "target_kl = 1e300",
+            Err("c.toml: target_kl = 1e300 is out of range (0, 1]"),
+        );
+        check(
+            "target_kl = 0",
+            Err("c.toml: target_kl = 0 is out of range (0, 1]"),
+        );
+        check("target_kl = 1\nlr_schedule = \"constant\"", Ok(()));
+    }
+
+    #[test]
+    fn the_adaptive_rule_halves_grows_and_clamps_as_nervenet_does() {
+        // A scripted KL sequence against target 0.01: above 0.02 halves, below 0.005 grows by
+        // 1.5, in between keeps; the lr never leaves [3e-10, 1e-2].
+        let kls = [0.03, 0.03, 0.01, 0.001, 0.02, 0.0049, 0.0201, f64::NAN];
+        let mut lr = 3e-4;
+        let mut seen = Vec::new();
+        for kl in kls {
+            lr = adapt_lr(lr, kl, 0.01);
+            seen.push(lr);
+        }
+        let want = [
+            1.5e-4, 7.5e-5, 7.5e-5, 1.125e-4, 1.125e-4, 1.6875e-4, 8.4375e-5, 8.4375e-5,
+        ];
+        for (got, want) in seen.iter().zip(want) {
+            assert!((got - want).abs() <= 1e-18, "{seen:?}");
+        }
+        assert_eq!(adapt_lr(0.009, 0.0, 0.01), 1e-2, "upper clamp");
+        assert_eq!(adapt_lr(4e-10, 1.0, 0.01), 3e-10, "lower clamp");
+        assert_eq!(
+            adapt_lr(3e-10, 1.0, 0.01),
+            3e-10,
+            "stays at the lower clamp"
+        );
+        assert_eq!(adapt_lr(1e-2, 0.0, 0.01), 1e-2, "stays at the upper clamp");
+    }
+
+    #[test]
+    fn the_linear_schedule_is_the_old_annealing() {
+        let cfg = PpoConfig::default();
+        assert_eq!(cfg.lr_at(1, 4, 9.0), 3e-4);
+        assert_eq!(cfg.lr_at(3, 4, 9.0), 3e-4 * (1.0 - 2.0 / 4.0));
+        let c = PpoConfig {
+            lr_schedule: Some(LrSchedule::Adaptive),
+            ..PpoConfig::default()
+        };
+        assert_eq!(c.lr_at(3, 4, 9.0), 9.0);
     }
 
     #[test]

@@ -63,6 +63,41 @@ pub struct CpuUse {
     pub others_share: Option<f64>,
 }
 
+/// CPU seconds, user and system, of the live process `pid` and of its live children (a
+/// learner and its actors), each with the children it reaped; `None` when `pid` is gone.
+/// This is what a start had used before it finished, which `getrusage` cannot tell.
+pub fn tree_cpu_s(pid: u32) -> Option<f64> {
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if hz <= 0 {
+        return None;
+    }
+    // Fields after the command's closing parenthesis: state is 3, ppid 4, utime 14 … cstime 17.
+    let stat = |p: &str| -> Option<(u32, f64)> {
+        let text = std::fs::read_to_string(format!("/proc/{p}/stat")).ok()?;
+        let rest = text.get(text.rfind(')')? + 2..)?;
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let ppid = f.get(1)?.parse().ok()?;
+        let ticks: f64 = f
+            .get(11..15)?
+            .iter()
+            .filter_map(|x| x.parse::<f64>().ok())
+            .sum();
+        Some((ppid, ticks / hz as f64))
+    };
+    let (_, own) = stat(&pid.to_string())?;
+    let children: f64 = std::fs::read_dir("/proc")
+        .ok()?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.bytes().all(|b| b.is_ascii_digit()))
+        .filter_map(|n| stat(&n))
+        .filter(|(ppid, _)| *ppid == pid)
+        .map(|(_, s)| s)
+        .sum();
+    Some(own + children)
+}
+
 impl CpuClock {
     pub fn start() -> Self {
         CpuClock {
@@ -73,8 +108,14 @@ impl CpuClock {
     }
 
     pub fn stop(&self) -> CpuUse {
+        self.sample(0.0)
+    }
+
+    /// What the clock has measured so far, counting `live_cpu_s` more of our own CPU: that of
+    /// children still running ([`tree_cpu_s`]), which `getrusage` counts only once reaped.
+    pub fn sample(&self, live_cpu_s: f64) -> CpuUse {
         let wall_s = self.wall.elapsed().as_secs_f64();
-        let own_cpu_s = own_and_children_cpu_s() - self.own;
+        let own_cpu_s = own_and_children_cpu_s() - self.own + live_cpu_s;
         let cores = cores() as f64;
         let others_cpu_s = match (self.machine, machine_busy_s()) {
             (Some(a), Some(b)) => Some((b - a - own_cpu_s).max(0.0)),
@@ -92,6 +133,28 @@ impl CpuClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_live_child_tree_is_measured_and_a_gone_one_is_none() {
+        let mut child = std::process::Command::new("sh")
+            .args([
+                "-c",
+                "i=0; while [ $i -lt 200000 ]; do i=$((i+1)); done; sleep 30",
+            ])
+            .spawn()
+            .expect("sh");
+        let pid = child.id();
+        let t = Instant::now();
+        let mut used = 0.0;
+        while used < 0.05 && t.elapsed().as_secs() < 20 {
+            used = tree_cpu_s(pid).expect("alive");
+            std::thread::yield_now();
+        }
+        assert!(used >= 0.05, "the busy child used {used} s");
+        child.kill().expect("kill");
+        child.wait().expect("reaped");
+        assert_eq!(tree_cpu_s(pid), None);
+    }
 
     #[test]
     fn own_work_is_not_counted_as_others() {

@@ -143,7 +143,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(r) = rec.as_mut() {
         r.finish()?;
     }
-    report(kind, &results, path, as_json);
+    report(kind, &results, (path, seed), as_json);
     Ok(())
 }
 
@@ -250,7 +250,7 @@ fn mean_std(xs: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
     (m, v.sqrt())
 }
 
-fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
+fn report(kind: EnvKind, eps: &[Episode], (path, seed): (&Path, u64), as_json: bool) {
     let (mr, sr) = mean_std(eps.iter().map(|e| e.ret));
     let (ml, _) = mean_std(eps.iter().map(|e| e.len as f64));
     let (mm, _) = mean_std(eps.iter().map(|e| e.metric));
@@ -259,6 +259,7 @@ fn report(kind: EnvKind, eps: &[Episode], path: &Path, as_json: bool) {
     let j = EvalSummary {
         checkpoint: path.to_path_buf(),
         episodes: eps.len(),
+        seed: Some(seed),
         mean_return: mr,
         std_return: sr,
         mean_length: ml,

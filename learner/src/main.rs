@@ -115,6 +115,11 @@ enum Command {
         /// it), or a TOML file of PPO settings alone (keys as in its [ppo] table).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// The learning-rate schedule, over the --config file's `lr_schedule`: linear (to 0
+        /// at the end), adaptive (NerveNet's rule on the batch KL, steering to `target_kl`)
+        /// or constant [default: linear].
+        #[arg(long, value_enum)]
+        lr_schedule: Option<config::LrSchedule>,
         /// End with one JSON summary line on stdout.
         #[arg(long)]
         json: bool,
@@ -180,10 +185,17 @@ enum Command {
     /// Run the paper's sweep (every k × seed × {mlp, nervenet, individual --head mlp,
     /// individual}) through the normal pipeline, resumably, then write its report.
     Experiment(experiment::ExperimentArgs),
-    /// Rebuild a sweep's report.md, results.csv and curves.csv from its folder.
+    /// Rebuild a sweep's report.md, results.csv and curves.csv from its folder, or with
+    /// --cross, print the table of each claim's verdict across lr schedules and rules.
     Report {
         /// The sweep folder (`experiment --out`).
-        dir: PathBuf,
+        #[arg(required_unless_present = "cross")]
+        dir: Option<PathBuf>,
+        /// Pairs of sweep folders of one task, `LINEAR,ADAPTIVE` (repeatable): prints a
+        /// markdown table of every claim's verdict under each schedule and rule, with
+        /// **robust** where all four agree.
+        #[arg(long, value_delimiter = ',', num_args = 1, conflicts_with = "dir")]
+        cross: Vec<PathBuf>,
     },
     /// Measure speed: `bench sim`, `bench policy`, `bench ipc`, `bench train`.
     Bench {
@@ -340,6 +352,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         record,
         rotate_mib,
         config,
+        lr_schedule,
         json,
         net,
     } = c
@@ -365,6 +378,7 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         record: flag(m, "record", record),
         rotate_mib: flag(m, "rotate_mib", rotate_mib),
         config,
+        lr_schedule,
         json,
         net,
     })
@@ -471,7 +485,8 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             json,
         ),
         Command::Experiment(a) => experiment::experiment(a),
-        Command::Report { dir } => experiment::report(&dir),
+        Command::Report { dir: Some(dir), .. } => experiment::report(&dir),
+        Command::Report { cross, .. } => experiment::cross_schedule(&cross),
         Command::Replay(a) => replay::run(a),
     }
 }

@@ -41,6 +41,9 @@ pub struct LearnerState {
     pub step: u64,
     /// Iterations completed.
     pub iteration: u64,
+    /// The learning rate the `adaptive` schedule has reached (the next iteration's); starts
+    /// at `lr` and is checkpointed. The other schedules derive theirs from the iteration.
+    pub lr: f64,
 }
 
 impl LearnerState {
@@ -63,6 +66,7 @@ impl LearnerState {
             rng: Rng::new(derive_seed(run_seed, &[STREAM_LEARNER])),
             step: 0,
             iteration: 0,
+            lr: cfg.lr,
         }
     }
 }
@@ -74,6 +78,9 @@ pub struct UpdateStats {
     pub value_loss: f64,
     pub entropy: f64,
     pub approx_kl: f64,
+    /// The analytic KL(old ‖ new) of the diagonal Gaussians, averaged over the whole batch
+    /// after the last epoch (NerveNet's `gauss_KL`): what the `adaptive` schedule reads.
+    pub kl_batch: f64,
     pub clip_frac: f64,
     pub explained_var: f64,
     pub grad_norm: f64,
@@ -410,6 +417,10 @@ pub fn update(
         b_returns[span].copy_from_slice(&ret);
     }
 
+    // The policy before the update, for the batch KL.
+    let old_mu = policy.mean(&state.params, &b_obs, batch);
+    let old_log_std = policy.log_std(&state.params).to_vec();
+
     // 5. Epochs of minibatch updates.
     let mb_len = batch.div_ceil(cfg.minibatches);
     let mut stats = UpdateStats::default();
@@ -461,6 +472,12 @@ pub fn update(
         stats.grad_norm /= k;
     }
     stats.explained_var = explained_variance(&b_values, &b_returns);
+    let new_mu = policy.mean(&state.params, &b_obs, batch);
+    stats.kl_batch = gauss_kl(
+        (&old_mu, &old_log_std),
+        (&new_mu, policy.log_std(&state.params)),
+        a,
+    );
 
     // 6. Fold the batch into the running statistics, in global env order.
     state
@@ -483,6 +500,26 @@ pub fn update(
     state.step += batch as u64;
     state.iteration += 1;
     stats
+}
+
+/// The mean over rows of KL(old ‖ new) between diagonal Gaussians with state-independent
+/// log-stds: Σ_i log σ'_i − log σ_i + (σ_i² + (μ_i − μ'_i)²) / (2σ'_i²) − ½, in f64.
+pub fn gauss_kl(old: (&[f32], &[f32]), new: (&[f32], &[f32]), n_act: usize) -> f64 {
+    let ((mu0, ls0), (mu1, ls1)) = (old, new);
+    let rows = mu0.len() / n_act.max(1);
+    if rows == 0 {
+        return f64::NAN;
+    }
+    let mut sum = 0.0f64;
+    for (r0, r1) in mu0.chunks(n_act).zip(mu1.chunks(n_act)) {
+        for i in 0..n_act {
+            let (l0, l1) = (ls0[i] as f64, ls1[i] as f64);
+            let (v0, v1) = ((2.0 * l0).exp(), (2.0 * l1).exp());
+            let dm = r0[i] as f64 - r1[i] as f64;
+            sum += l1 - l0 + (v0 + dm * dm) / (2.0 * v1) - 0.5;
+        }
+    }
+    sum / rows as f64
 }
 
 /// Fisher-Yates with the learner's stream.

@@ -68,7 +68,7 @@ impl RunFile {
     }
 
     fn check_derived(&mut self) -> Result<(), KnobError> {
-        self.ppo.validate()?;
+        self.ppo.check()?;
         self.run.validate()?;
         let derived = self.ppo.steps_per_env(self.run.envs);
         match self.run.steps_per_env {
@@ -130,10 +130,8 @@ impl ConfigFile {
                 #[serde(default)]
                 task: TaskTable,
             }
-            let t: Tables = toml::from_str(text).map_err(toml_err)?;
-            t.ppo
-                .validate()
-                .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
+            let mut t: Tables = toml::from_str(text).map_err(toml_err)?;
+            t.ppo.check().map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
             return Ok(ConfigFile::Settings {
                 ppo: t.ppo,
                 task: t.task,

@@ -1,7 +1,7 @@
 //! `train`: the training loop around `ppo::update`, collecting in-process or through actor
 //! processes, with metrics, checkpoints, resume, Ctrl-C and progress.
 
-use crate::config::PpoConfig;
+use crate::config::{LrSchedule, PpoConfig, adapt_lr};
 use crate::pipeline::{Batch, Halt, Pipeline, PipelineArgs};
 use crate::ppo::{self, LearnerState};
 use crate::progress::Progress;
@@ -215,11 +215,7 @@ fn train_loop(
         last_ckpt = save(s)?;
     }
     for it in s.state.iteration + 1..=iterations {
-        let lr = if s.cfg.anneal_lr {
-            s.cfg.lr * (1.0 - (it - 1) as f64 / iterations as f64)
-        } else {
-            s.cfg.lr
-        };
+        let lr = s.cfg.lr_at(it, iterations, s.state.lr);
         let norm = s.cfg.normaliser(&s.state.obs_stats);
         let t0 = Instant::now();
         let w = Weights {
@@ -242,6 +238,9 @@ fn train_loop(
         }
         let t1 = Instant::now();
         let stats = ppo::update(&s.policy, &s.cfg, &mut s.state, &batch.rollout, &norm, lr);
+        if s.cfg.schedule() == LrSchedule::Adaptive {
+            s.state.lr = adapt_lr(lr, stats.kl_batch, s.cfg.target_kl);
+        }
         let times = [(t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64()];
         skipped += stats.skipped;
         if stats.skipped > 0 {
@@ -270,6 +269,7 @@ fn train_loop(
             value_loss: stats.value_loss,
             entropy: stats.entropy,
             approx_kl: stats.approx_kl,
+            kl_batch: Some(stats.kl_batch),
             clip_frac: stats.clip_frac,
             explained_var: stats.explained_var,
             grad_norm: stats.grad_norm,
@@ -392,6 +392,12 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
             c.display()
         );
     }
+    if let Some(schedule) = args.lr_schedule {
+        anyhow::bail!(
+            "--lr-schedule {}: a resumed run keeps the schedule of its config.toml; leave it out",
+            schedule.name()
+        );
+    }
     args.check_flags()?;
     let cfg_path = dir.join("config.toml");
     let text = std::fs::read_to_string(&cfg_path)
@@ -433,6 +439,15 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
     state.rng = Rng::from_state([rng[0], rng[1], rng[2], rng[3]]);
     state.step = ck.meta.step;
     state.iteration = ck.meta.iteration;
+    match ck.u64s.get(LR_KEY).map(Vec::as_slice) {
+        Some([bits]) => state.lr = f64::from_bits(*bits),
+        // Checkpoints from before the adaptive schedule: the others derive their lr.
+        None if run_file.ppo.schedule() != LrSchedule::Adaptive => {}
+        _ => anyhow::bail!(
+            "{}: no valid {LR_KEY} state for the adaptive schedule",
+            ck_path.display()
+        ),
+    }
     let start = PipelineFile::read(&dir).map_or(1, |p| p.start + 1);
     eprintln!(
         "resuming {} from {} (iteration {}, step {})",
@@ -492,6 +507,9 @@ fn round_to(x: f64, per_unit: f64) -> f64 {
     (x * per_unit).round() / per_unit
 }
 
+/// The checkpoint entry of the adaptive schedule's lr in force, as the bits of an f64.
+const LR_KEY: &str = "lr.adaptive";
+
 fn ckpt_name(iteration: u64) -> String {
     format!("ckpt-{iteration:06}.safetensors")
 }
@@ -517,7 +535,10 @@ fn save(s: &Setup) -> anyhow::Result<PathBuf> {
         ret_stats: st.ret_stats.clone(),
         ret_acc: st.ret_acc.clone(),
         adam: st.adam.clone(),
-        u64s: BTreeMap::from([("rng.learner".to_string(), st.rng.state().to_vec())]),
+        u64s: BTreeMap::from([
+            ("rng.learner".to_string(), st.rng.state().to_vec()),
+            (LR_KEY.to_string(), vec![st.lr.to_bits()]),
+        ]),
         f32s: BTreeMap::new(),
     };
     s.tracker.save(&mut ck);

@@ -52,6 +52,8 @@ pub struct TrainArgs {
     pub record: Flag<String>,
     pub rotate_mib: Flag<u64>,
     pub config: Option<PathBuf>,
+    /// `--lr-schedule`, when given: over the file's `[ppo] lr_schedule`.
+    pub lr_schedule: Option<crate::config::LrSchedule>,
     pub json: bool,
     /// The live view and the remote actors' endpoint (not part of the run's config).
     pub net: crate::net::NetArgs,
@@ -88,6 +90,10 @@ impl TrainArgs {
             },
             None => (None, PpoConfig::default(), None),
         };
+        let mut ppo = ppo;
+        if let Some(schedule) = self.lr_schedule {
+            ppo.lr_schedule = Some(schedule);
+        }
         self.check_flags()?;
         let b = base.as_ref();
         // The file was validated on reading, so its names parse.
@@ -221,6 +227,7 @@ mod tests {
             record: flag("all".into(), false),
             rotate_mib: flag(256, false),
             config: None,
+            lr_schedule: None,
             json: false,
             net: Default::default(),
         }

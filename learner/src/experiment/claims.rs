@@ -3,7 +3,7 @@
 
 use super::record::RunResult;
 use super::report::{By, Task};
-use super::stats::{Better, Comparison, compare, summary, welch};
+use super::stats::{Better, Comparison, Rule, compare, summary, welch};
 use super::tables::{decimals, ks, pm, values};
 use super::timing::minutes;
 use std::fmt::Write as _;
@@ -19,6 +19,16 @@ pub enum Verdict {
 }
 
 impl Verdict {
+    /// The verdict in plain words, for tables.
+    pub fn short(&self) -> &'static str {
+        match self {
+            Verdict::Holds => "holds",
+            Verdict::DoesNotHold => "does not hold",
+            Verdict::Inconclusive => "inconclusive",
+            Verdict::NotTested(_) => "not tested",
+        }
+    }
+
     fn word(&self) -> String {
         match self {
             Verdict::Holds => "**holds**".into(),
@@ -29,25 +39,25 @@ impl Verdict {
     }
 }
 
-/// The rule, printed before the results.
+/// The rules, printed before the results.
 pub fn rule(task: Task) -> String {
-    let (margin, dir) = match task.better {
-        Better::Lower => (task.margin, "higher"),
-        Better::Higher => (task.margin, "lower"),
+    let dir = match task.better {
+        Better::Lower => "higher",
+        Better::Higher => "lower",
     };
     format!(
-        "## Verdict rule (fixed before any result was seen)\n\n\
-Each comparison takes the final `{m}` of every seed of two (variant, k) cells, X against Y.\n\n\
-- X is **worse** than Y when X's mean is {pct:.0} % or more {dir} than Y's mean (the margin) **and** a one-sided Welch t-test of \"X is worse than Y\" gives p < 0.05.\n\
+        "## Verdict rules (fixed before any result was seen)\n\n\
+Each comparison takes the final `{m}` of every seed of two (variant, k) cells, X against Y, with a margin of {pct:.0} % of Y's mean.\n\n\
 - X is **not worse** than Y when the 95 % Welch confidence interval of the difference X − Y lies entirely on the good side of the margin.\n\
+- X is **worse** than Y, under the **symmetric rule (primary)**, when that interval lies entirely beyond the margin ({dir}); under the **one-sided rule** of the first grids, when X's mean is beyond the margin **and** a one-sided Welch t-test of \"X is worse than Y\" gives p < 0.05. The one-sided test is the weaker one: it can say worse while the interval of the difference still reaches back past the margin, or past 0.\n\
 - Anything else is **inconclusive**: too few seeds or too much spread to tell (one seed is always inconclusive).\n\n\
-Each claim then **holds**, **does not hold** or is **inconclusive**:\n\n\
+The symmetric rule is primary: it was fixed before any result of the adaptive grids existed, and asks of \"worse\" what both rules ask of \"not worse\". Every claim gets a verdict under both, so a reader sees which verdicts hang on the choice. Each claim then **holds**, **does not hold** or is **inconclusive**:\n\n\
 - **C1** NerveNet degrades at low k while the method does not: holds when nervenet at the smallest k is worse than nervenet at the largest k and individual at the smallest k is not worse than individual at the largest k; does not hold when nervenet is not worse there, or individual is worse.\n\
 - **C2** Linear heads match MLP heads: holds when individual (linear A_u) is not worse than individual-mlp-head at every k; does not hold when it is worse at some k.\n\
-- **C3** Fewer parameters: k* is the smallest k at which individual is not worse than individual at the largest k (the largest k when none is); holds when individual at k* has fewer policy parameters (`policy_total`, exact counts, no statistics) than both mlp and nervenet at the largest k, as the paper's tables set them.\n\
+- **C3** Fewer parameters: k* is the smallest k at which individual is not worse than individual at the largest k (the largest k when none is); holds when individual at k* has fewer policy parameters (`policy_total`, exact counts, no statistics) than both mlp and nervenet at the largest k, as the paper's tables set them. A third line reads the counts the paper's way: the method's heads A_u alone against each opponent's `policy_total`, the only reading that gives back the paper's percentages.\n\
 - **C4** Faster: the same k* and opponents, on wall minutes per 1M steps of the runs with a quiet machine, with margin 0: holds when each opponent is worse (slower) than individual at k*; does not hold when one is not worse (its whole interval faster).\n\n",
         m = task.mkey,
-        pct = 100.0 * margin,
+        pct = 100.0 * task.margin,
     )
 }
 
@@ -64,10 +74,10 @@ fn cell_values(by: &By, v: &str, k: u64, task: Task) -> Option<Vec<f64>> {
 fn judged(
     x: (&str, u64, &[f64]),
     y: (&str, u64, &[f64]),
-    task: Task,
+    (task, rule): (Task, Rule),
     d: usize,
 ) -> (Comparison, String) {
-    let (c, p) = compare(x.2, y.2, task.better, task.margin);
+    let (c, p) = compare(x.2, y.2, task.better, task.margin, rule);
     let word = match c {
         Comparison::Worse => "is worse than",
         Comparison::NotWorse => "is not worse than",
@@ -89,23 +99,45 @@ fn judged(
     (c, text)
 }
 
-/// The report's claims section: C1–C4, each with its verdict, numbers and figure.
-pub fn section(by: &By, task: Task) -> String {
+/// The report's claims section: C1–C4, each with its verdict under each rule (the primary
+/// first), numbers and figure.
+pub fn section(by: &By, task: Task, paper_pct: Option<f64>) -> String {
     let mut s = String::from("## The paper's claims on our numbers\n\n");
-    for (name, verdict, why, figure) in claims(by, task) {
-        let why = if why.is_empty() {
-            String::new()
-        } else {
-            format!(" {why}.")
-        };
-        let _ = writeln!(
-            s,
-            "- **{name}**: {}.{why} Shown by {figure}.",
-            verdict.word()
-        );
+    let judged: Vec<Vec<Claim>> = Rule::ALL
+        .iter()
+        .map(|rule| claims(by, task, *rule, paper_pct))
+        .collect();
+    for i in 0..judged[0].len() {
+        for (rule, all) in Rule::ALL.iter().zip(&judged) {
+            let Some((name, verdict, why, figure)) = all.get(i) else {
+                continue;
+            };
+            let why = if why.is_empty() {
+                String::new()
+            } else {
+                format!(" {why}.")
+            };
+            let label = match name.split_once(" | ") {
+                Some((name, accounting)) => format!("**{name}** ({}; {accounting})", rule.label()),
+                None => format!("**{name}** ({})", rule.label()),
+            };
+            let _ = writeln!(s, "- {label}: {}.{why} Shown by {figure}.", verdict.word());
+        }
     }
     s.push_str(&same_k(by, task));
     s
+}
+
+/// Each claim's verdict under each rule, for the cross-schedule table: (claim, rule, verdict).
+pub fn verdicts(by: &By, task: Task) -> Vec<(String, Rule, Verdict)> {
+    Rule::ALL
+        .iter()
+        .flat_map(|rule| {
+            claims(by, task, *rule, None)
+                .into_iter()
+                .map(move |(name, v, _, _)| (name.to_string(), *rule, v))
+        })
+        .collect()
 }
 
 /// Beside the verdicts: each opponent against individual at the same k, the comparison the
@@ -119,7 +151,8 @@ fn same_k(by: &By, task: Task) -> String {
         .flat_map(|k| {
             ["nervenet", "mlp"].into_iter().filter_map(move |v| {
                 let (theirs, mine) = (val(v, k)?, val("individual", k)?);
-                Some(judged((v, k, &theirs), ("individual", k, &mine), task, d).1)
+                let rule = (task, Rule::Symmetric);
+                Some(judged((v, k, &theirs), ("individual", k, &mine), rule, d).1)
             })
         })
         .collect();
@@ -128,7 +161,7 @@ fn same_k(by: &By, task: Task) -> String {
     }
     let mut s = String::from(
         "\n### Beside the verdicts: nervenet and mlp against individual at the same k\n\n\
-Added after the first grid's results were seen, so it decides no claim; same rule and margin.\n\n",
+Added after the first grid's results were seen, so it decides no claim; the primary (symmetric) rule and the same margin.\n\n",
     );
     for l in lines {
         let _ = writeln!(s, "- {l}.");
@@ -138,7 +171,10 @@ Added after the first grid's results were seen, so it decides no claim; same rul
 
 type Claim = (&'static str, Verdict, String, &'static str);
 
-pub fn claims(by: &By, task: Task) -> Vec<Claim> {
+/// The claims under `rule`. C3 comes twice: by `policy_total`, then (named `C3 … | paper's
+/// accounting …`) by the method's heads alone, beside the paper's percentage `paper_pct`.
+pub fn claims(by: &By, task: Task, rule: Rule, paper_pct: Option<f64>) -> Vec<Claim> {
+    let tr = (task, rule);
     let ks = ks(by);
     let (kmax, kmin) = (
         ks.first().copied().unwrap_or(0),
@@ -157,13 +193,8 @@ pub fn claims(by: &By, task: Task) -> Vec<Claim> {
         val("individual", kmax),
     ) {
         (Some(n0), Some(n1), Some(i0), Some(i1)) if kmin != kmax => {
-            let (a, ta) = judged(("nervenet", kmin, &n0), ("nervenet", kmax, &n1), task, d);
-            let (b, tb) = judged(
-                ("individual", kmin, &i0),
-                ("individual", kmax, &i1),
-                task,
-                d,
-            );
+            let (a, ta) = judged(("nervenet", kmin, &n0), ("nervenet", kmax, &n1), tr, d);
+            let (b, tb) = judged(("individual", kmin, &i0), ("individual", kmax, &i1), tr, d);
             let v = match (a, b) {
                 (Comparison::Worse, Comparison::NotWorse) => Verdict::Holds,
                 (Comparison::NotWorse, _) | (_, Comparison::Worse) => Verdict::DoesNotHold,
@@ -188,7 +219,7 @@ pub fn claims(by: &By, task: Task) -> Vec<Claim> {
             Some(judged(
                 ("individual", *k, &l),
                 ("individual-mlp-head", *k, &h),
-                task,
+                tr,
                 d,
             ))
         })
@@ -211,13 +242,20 @@ pub fn claims(by: &By, task: Task) -> Vec<Claim> {
         let why: Vec<String> = pairs.into_iter().map(|(_, t)| t).collect();
         out.push((c2, v, why.join("; "), fig2));
     }
-    out.extend(cost_claims(by, task, kmax, &ks));
+    out.extend(cost_claims(by, tr, kmax, &ks, paper_pct));
     out
 }
 
-/// C3 and C4: individual at k* against mlp and nervenet at the largest k.
-fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
+/// C3 (both accountings) and C4: individual at k* against mlp and nervenet at the largest k.
+fn cost_claims(
+    by: &By,
+    (task, rule): (Task, Rule),
+    kmax: u64,
+    ks: &[u64],
+    paper_pct: Option<f64>,
+) -> Vec<Claim> {
     let (c3, c4) = ("C3 Far fewer parameters", "C4 Trains faster");
+    let c3_paper = "C3 Far fewer parameters | paper's accounting: the method's heads A_u alone";
     let fig = "the paper's table above";
     let Some(top) = cell_values(by, "individual", kmax, task) else {
         let needs = format!("individual at k={kmax}");
@@ -232,7 +270,8 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
         .copied()
         .find(|k| {
             cell(by, "individual", *k).is_some_and(|rs| {
-                compare(&values(rs, task), &top, task.better, task.margin).0 == Comparison::NotWorse
+                compare(&values(rs, task), &top, task.better, task.margin, rule).0
+                    == Comparison::NotWorse
             })
         })
         .unwrap_or(kmax);
@@ -275,7 +314,10 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
         ),
         fig,
     )];
-    let (v4, why) = faster(ind, kstar, &opponents, kmax);
+    out.push(heads_alone(
+        c3_paper, ind[0], kstar, &opponents, kmax, paper_pct,
+    ));
+    let (v4, why) = faster(ind, kstar, &opponents, kmax, rule);
     out.push((
         c4,
         v4,
@@ -285,6 +327,41 @@ fn cost_claims(by: &By, task: Task, kmax: u64, ks: &[u64]) -> Vec<Claim> {
     out
 }
 
+/// C3 read the paper's way: the heads of individual at k* against each opponent's
+/// `policy_total`, with the reduction in per cent beside the paper's.
+fn heads_alone(
+    name: &'static str,
+    ind: &RunResult,
+    kstar: u64,
+    opponents: &[(&str, &[&RunResult])],
+    kmax: u64,
+    paper_pct: Option<f64>,
+) -> Claim {
+    let n = ind.params.heads;
+    let parts: Vec<String> = opponents
+        .iter()
+        .map(|(v, rs)| {
+            let theirs = rs[0].params.policy_total;
+            let pct = 100.0 * (1.0 - n as f64 / theirs as f64);
+            format!("{v} k={kmax}: {theirs} ({pct:.2} % fewer)")
+        })
+        .collect();
+    let fewer = opponents
+        .iter()
+        .all(|(_, rs)| n < rs[0].params.policy_total);
+    let paper = paper_pct.map_or(String::new(), |p| format!("; the paper: {p:.2} % fewer"));
+    let v = if fewer {
+        Verdict::Holds
+    } else {
+        Verdict::DoesNotHold
+    };
+    let why = format!(
+        "individual k={kstar}: {n} head parameters against {}{paper}",
+        parts.join(", ")
+    );
+    (name, v, why, "the paper's table above")
+}
+
 /// C4: wall minutes per 1M steps of the quiet runs of individual at `kstar` (`ind`) against
 /// each opponent at `kmax`, with margin 0.
 fn faster(
@@ -292,6 +369,7 @@ fn faster(
     kstar: u64,
     opponents: &[(&str, &[&RunResult])],
     kmax: u64,
+    rule: Rule,
 ) -> (Verdict, String) {
     let mine = minutes(ind, |r| r.wall_s);
     let time = Task {
@@ -312,7 +390,7 @@ fn faster(
                 );
                 return (Comparison::Inconclusive, why);
             }
-            judged((v, kmax, &theirs), ("individual", kstar, &mine), time, 1)
+            judged((v, kmax, &theirs), ("individual", kstar, &mine), (time, rule), 1)
         })
         .collect();
     let v = if parts.iter().any(|(c, _)| *c == Comparison::NotWorse) {
@@ -346,7 +424,7 @@ mod tests {
     }
 
     fn verdicts(runs: &[RunResult]) -> Vec<Verdict> {
-        claims(&by_cell(runs), Task::of("pr2"))
+        claims(&by_cell(runs), Task::of("pr2"), Rule::OneSided, Some(99.67))
             .into_iter()
             .map(|c| c.1)
             .collect()
@@ -393,10 +471,36 @@ mod tests {
     }
 
     #[test]
+    fn every_claim_has_a_line_per_rule_and_c3_one_more_per_accounting() {
+        let tight = [0.010, 0.0101, 0.0099];
+        let runs = sweep(&[
+            ("nervenet", 64, tight),
+            ("nervenet", 2, tight),
+            ("individual", 64, tight),
+            ("individual", 2, tight),
+            ("individual-mlp-head", 64, tight),
+            ("individual-mlp-head", 2, tight),
+            ("mlp", 64, tight),
+        ]);
+        let s = section(&by_cell(&runs), Task::of("pr2"), Some(99.67));
+        for c in ["C1", "C2", "C4"] {
+            assert_eq!(s.matches(&format!("- **{c} ")).count(), 2, "{c}: {s}");
+        }
+        assert_eq!(s.matches("- **C3 ").count(), 4, "{s}");
+        assert!(s.contains("(symmetric rule, primary): **"), "{s}");
+        assert!(s.contains("(one-sided rule): **"), "{s}");
+        assert!(
+            s.contains("(symmetric rule, primary; paper's accounting: the method's heads A_u alone): **holds**"),
+            "{s}"
+        );
+        assert!(s.contains("the paper: 99.67 % fewer"), "{s}");
+    }
+
+    #[test]
     fn a_claim_not_tested_reads_as_one_sentence() {
         let tight = [0.010, 0.0101, 0.0099];
         let runs = sweep(&[("nervenet", 64, tight), ("individual", 64, tight)]);
-        let s = section(&by_cell(&runs), Task::of("pr2"));
+        let s = section(&by_cell(&runs), Task::of("pr2"), Some(99.67));
         assert!(
             s.contains(
                 "**not tested** (needs individual and individual-mlp-head at one k). Shown by"
@@ -421,8 +525,10 @@ mod tests {
         assert_eq!(v[1], Verdict::Holds, "C2");
         // sample() counts 60·k policy parameters: individual k*=4 has 240 against mlp's 3840.
         assert_eq!(v[2], Verdict::Holds, "C3");
+        // The heads alone (10·k) against mlp's whole policy: fewer too.
+        assert_eq!(v[3], Verdict::Holds, "C3, the paper's accounting");
         // Identical times: neither is slower, nor entirely faster.
-        assert_eq!(v[3], Verdict::Inconclusive, "C4");
+        assert_eq!(v[4], Verdict::Inconclusive, "C4");
         // Without nervenet at two ks C1 is not tested, and says what it needs.
         assert!(
             matches!(&v[0], Verdict::NotTested(n) if n.contains("nervenet")),

@@ -16,7 +16,7 @@ pub type Curves = BTreeMap<(String, u64, u64), Vec<f64>>;
 
 pub fn curves(rows: &[Row]) -> Curves {
     let mut curves = Curves::new();
-    for Row { r, curve } in rows {
+    for Row { r, curve, .. } in rows {
         for (step, ret) in curve {
             curves
                 .entry((r.variant.clone(), r.k, *step))

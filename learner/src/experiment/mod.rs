@@ -14,6 +14,8 @@
 
 mod claims;
 mod figures;
+mod health;
+mod plan;
 pub mod plot;
 mod preset;
 mod record;
@@ -25,7 +27,7 @@ mod sweep;
 mod tables;
 mod timing;
 
-pub use report::report;
+pub use report::{cross_schedule, report};
 
 use anyhow::Context;
 use ganglion_common::signals;
@@ -37,10 +39,12 @@ use std::path::{Path, PathBuf};
 /// `experiment`'s command line.
 #[derive(clap::Args)]
 pub struct ExperimentArgs {
-    /// paper-pr2, paper-centipede, pr2-jacobian, or mini (2 dims, 2 seeds, 4096 steps: a smoke
-    /// test).
-    #[arg(long)]
-    pub preset: String,
+    /// paper-pr2, paper-centipede, pr2-jacobian, paper-pr2-adaptive and
+    /// paper-centipede-adaptive (the paper's grids under NerveNet's adaptive lr schedule), or
+    /// mini (2 dims, 2 seeds, 4096 steps: a smoke test). Not with --run, which reads the
+    /// sweep folder's.
+    #[arg(long, required_unless_present = "run", conflicts_with = "run")]
+    pub preset: Option<String>,
     /// Feature dims, comma-separated [default: the preset's; paper-*: 64,16,4,2; pr2-jacobian:
     /// 64,4,2; mini: 4,2].
     #[arg(long, value_delimiter = ',')]
@@ -69,6 +73,16 @@ pub struct ExperimentArgs {
     /// the commands that build the recorded revision are printed.
     #[arg(long)]
     pub allow_revision: bool,
+    /// Set the sweep folder up (its record and pinned binaries) and print, instead of running
+    /// them, one shell command per unfinished run. Each trains, evaluates and publishes one run
+    /// folder and touches nothing else, so the lines can go to a Slurm array, GNU `parallel`
+    /// or `xargs -P`; `report DIR` then reports whatever runs exist.
+    #[arg(long, conflicts_with = "run")]
+    pub plan: bool,
+    /// Run only this run of the sweep in --out (set up by --plan or an earlier sweep), with
+    /// its pinned binaries: what --plan's lines do.
+    #[arg(long, requires = "out")]
+    pub run: Option<String>,
 }
 
 /// What a sweep folder holds that git must never see: the pinned binaries and the runs' work
@@ -76,7 +90,11 @@ pub struct ExperimentArgs {
 const GITIGNORE: &str = "# Written by `ganglion-learner experiment`: binaries and checkpoints stay out of git.\nbin/\nwork/\n";
 
 pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
-    let p = preset(&a.preset)?;
+    if let (Some(name), Some(out)) = (&a.run, &a.out) {
+        return plan::run_one(out, name);
+    }
+    let preset_name = a.preset.clone().context("--preset is required")?;
+    let p = preset(&preset_name)?;
     let mut dims = a.dims.clone().unwrap_or_else(|| p.dims.clone());
     dedup_keep_order(&mut dims);
     anyhow::ensure!(
@@ -91,13 +109,14 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("recordings").join(format!("experiment-{}", a.preset)));
+        .unwrap_or_else(|| PathBuf::from("recordings").join(format!("experiment-{preset_name}")));
     let all = runs(&dims, seeds, &variants);
     let argv: Vec<String> = std::env::args().collect();
     let command = argv.join(" ");
     let names: Vec<&str> = variants.iter().map(|v| VARIANTS[*v].0).collect();
     let new = json!({
-        "preset": a.preset, "env": p.env.name(), "obs": p.obs, "dims": dims, "seeds": seeds,
+        "preset": preset_name, "env": p.env.name(), "obs": p.obs, "dims": dims, "seeds": seeds,
+        "lr_schedule": p.lr_schedule.map(|s| s.name()),
         "steps": steps, "variants": names, "actors": a.actors, "eval_episodes": p.eval_episodes,
         "command": command, "commands": [command],
         "runs": all.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(),
@@ -122,6 +141,9 @@ pub fn experiment(a: ExperimentArgs) -> anyhow::Result<()> {
         crate::run::write_atomic(&out.join(".gitignore"), GITIGNORE.as_bytes())?;
     }
     write_json(&out.join("sweep.json"), &record)?;
+    if a.plan {
+        return plan::print(&out, &all, &bins);
+    }
     signals::install();
     let setup = runner::Setup {
         preset: &p,

@@ -1,5 +1,6 @@
 //! The named sweeps (`--preset`), the four policy variants and the runs a sweep plans.
 
+use crate::config::LrSchedule;
 use anyhow::Context;
 use ganglion_common::env::EnvKind;
 
@@ -23,10 +24,12 @@ pub struct Preset {
     pub seeds: usize,
     pub steps: u64,
     pub eval_episodes: usize,
+    /// `train --lr-schedule` of every run; `None` passes none (train's default, linear).
+    pub lr_schedule: Option<LrSchedule>,
 }
 
 /// Every preset's name, for the error of an unknown one.
-const PRESETS: &str = "paper-pr2, paper-centipede, pr2-jacobian or mini";
+const PRESETS: &str = "paper-pr2, paper-centipede, pr2-jacobian, paper-pr2-adaptive, paper-centipede-adaptive or mini";
 
 pub fn preset(name: &str) -> anyhow::Result<Preset> {
     let all = (0..VARIANTS.len()).collect::<Vec<_>>();
@@ -38,6 +41,7 @@ pub fn preset(name: &str) -> anyhow::Result<Preset> {
         seeds: 3,
         steps: 1_000_000,
         eval_episodes: 100,
+        lr_schedule: None,
     };
     Ok(match name {
         "paper-pr2" => paper(EnvKind::Pr2, "broadcast"),
@@ -48,6 +52,17 @@ pub fn preset(name: &str) -> anyhow::Result<Preset> {
             dims: vec![64, 4, 2],
             ..paper(EnvKind::Pr2, "jacobian")
         },
+        // The paper's grids again under NerveNet's adaptive lr schedule (centipede at the
+        // largest and smallest k, which decide its claims).
+        "paper-pr2-adaptive" => Preset {
+            lr_schedule: Some(LrSchedule::Adaptive),
+            ..paper(EnvKind::Pr2, "broadcast")
+        },
+        "paper-centipede-adaptive" => Preset {
+            dims: vec![64, 2],
+            lr_schedule: Some(LrSchedule::Adaptive),
+            ..paper(EnvKind::Centipede, "nervenet")
+        },
         // A miniature for CI: two dims, two seeds, two iterations per run.
         "mini" => Preset {
             env: EnvKind::Pr2,
@@ -57,6 +72,7 @@ pub fn preset(name: &str) -> anyhow::Result<Preset> {
             seeds: 2,
             steps: 4096,
             eval_episodes: 4,
+            lr_schedule: None,
         },
         other => anyhow::bail!("--preset {other}: expected {PRESETS}"),
     })
@@ -152,6 +168,14 @@ mod tests {
             (Some("jacobian"), &[64, 4, 2][..])
         );
         assert_eq!(runs(&j.dims, j.seeds, &j.variants).len(), 18);
+        let a = preset("paper-centipede-adaptive").expect("preset");
+        assert_eq!(
+            (a.obs, a.dims.as_slice(), a.lr_schedule),
+            (Some("nervenet"), &[64, 2][..], Some(LrSchedule::Adaptive))
+        );
+        assert_eq!(runs(&a.dims, a.seeds, &a.variants).len(), 24);
+        let a = preset("paper-pr2-adaptive").expect("preset");
+        assert_eq!(runs(&a.dims, a.seeds, &a.variants).len(), 48);
         assert!(preset("paper").is_err());
     }
 }

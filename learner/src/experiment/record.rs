@@ -30,6 +30,24 @@ pub struct RunTime {
     /// The revision of the binary of each start, repeats removed.
     #[serde(default)]
     pub revisions: Vec<String>,
+    /// Starts that died with their sweep (killed before `train` returned), counted in
+    /// `starts` with the time of their last heartbeat.
+    #[serde(default)]
+    pub lost_starts: u64,
+    /// The start in progress: written before `train` starts and refreshed every
+    /// [`HEARTBEAT_S`] while it runs, so a start killed with its sweep still counts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub open: Option<OpenStart>,
+}
+
+/// Seconds between refreshes of a start in progress in `time.json`.
+pub const HEARTBEAT_S: u64 = 10;
+
+/// What a start in progress had used at its last heartbeat.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OpenStart {
+    pub revision: String,
+    pub used: CpuUse,
 }
 
 impl RunTime {
@@ -48,6 +66,15 @@ impl RunTime {
         if !self.revisions.iter().any(|r| r == revision) {
             self.revisions.push(revision.to_string());
         }
+    }
+
+    /// Counts a start that was still open, one whose sweep died with it, at its last
+    /// heartbeat; returns its wall seconds.
+    pub fn close_lost(&mut self) -> Option<f64> {
+        let open = self.open.take()?;
+        self.add(&open.used, &open.revision);
+        self.lost_starts += 1;
+        Some(open.used.wall_s)
     }
 
     /// The share of the machine other processes used during the run's starts.
@@ -195,6 +222,7 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
         eval: EvalSummary {
             checkpoint: "ckpt".into(),
             episodes: 100,
+            seed: Some(12345),
             mean_return: -10.0,
             std_return: 1.0,
             mean_length: 100.0,
@@ -218,14 +246,17 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
 mod tests {
     use super::*;
 
-    #[test]
-    fn time_sums_starts_and_the_share_of_other_processes() {
-        let start = |wall_s, others| CpuUse {
+    fn start(wall_s: f64, others: Option<f64>) -> CpuUse {
+        CpuUse {
             wall_s,
             own_cpu_s: wall_s,
             others_cpu_s: others,
             others_share: None,
-        };
+        }
+    }
+
+    #[test]
+    fn time_sums_starts_and_the_share_of_other_processes() {
         let mut t = RunTime::default();
         t.add(&start(10.0, Some(1.0)), "aaa");
         t.add(&start(30.0, Some(3.0)), "aaa");
@@ -240,5 +271,24 @@ mod tests {
         let old: RunTime =
             serde_json::from_str(r#"{"wall_s": 5.0, "cpu_s": 9.0, "starts": 1}"#).expect("old");
         assert_eq!((old.others_share(), old.starts), (None, 1));
+    }
+
+    #[test]
+    fn a_start_that_died_with_its_sweep_counts_at_its_last_heartbeat() {
+        let mut t = RunTime::default();
+        t.add(&start(100.0, Some(0.0)), "aaa");
+        t.open = Some(OpenStart {
+            revision: "aaa".into(),
+            used: start(520.0, Some(5.0)),
+        });
+        let back: RunTime =
+            serde_json::from_str(&serde_json::to_string(&t).expect("json")).expect("reads");
+        assert_eq!(back, t);
+        let mut t = back;
+        assert_eq!(t.close_lost(), Some(520.0));
+        assert_eq!((t.starts, t.lost_starts, t.wall_s), (2, 1, 620.0));
+        assert_eq!(t.others_cpu_s, Some(5.0));
+        assert!(t.open.is_none());
+        assert_eq!(t.close_lost(), None, "closed once");
     }
 }

@@ -38,10 +38,11 @@ impl Task {
     }
 }
 
-/// A finished run and its learning curve (step, mean return of the iteration).
+/// A finished run, its learning curve (step, mean return of the iteration) and its PPO steps.
 pub struct Row {
     pub r: RunResult,
     pub curve: Vec<(u64, f64)>,
+    pub steps: super::health::Steps,
 }
 
 /// The finished runs under `dir/runs/`, by name: every `runs/<name>/result.json`.
@@ -81,12 +82,14 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
         let Some(r) = read_json::<RunResult>(&run.join("result.json"))? else {
             continue;
         };
-        let curve = metrics::read(&run.join("metrics.csv"))?
+        let m = metrics::read(&run.join("metrics.csv"))?;
+        let steps = super::health::Steps::of(&m);
+        let curve = m
             .into_iter()
             .filter(|m| m.mean_return.is_finite())
             .map(|m| (m.step, m.mean_return))
             .collect();
-        rows.push(Row { r, curve });
+        rows.push(Row { r, curve, steps });
     }
     exclusions.apply(rows.iter_mut().map(|row| &mut row.r).collect(), dir)?;
     Ok((sweep, rows))
@@ -110,17 +113,23 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
     let task = Task::of(&env);
     let by = by_cell(rows.iter().map(|row| &row.r));
+    let steps = rows
+        .iter()
+        .map(|row| (row.r.name.clone(), row.steps.clone()))
+        .collect();
+    let health = super::health::by_cell(&by, &steps);
     write(dir, "results.csv", &results_csv(&rows, task.mkey))?;
-    write(dir, "summary.csv", &summary_csv(&by, task.mkey))?;
+    write(dir, "summary.csv", &summary_csv(&by, &health, task.mkey))?;
     let curves = super::figures::curves(&rows);
     write(dir, "curves.csv", &super::figures::curves_csv(&curves))?;
     let figures = super::figures::draw(dir, &curves, &by, task)?;
     let mut md = super::tables::header(&sweep, &by);
     md.push_str(&super::claims::rule(task));
-    md.push_str(&super::tables::feature_reduction(&by, task));
-    md.push_str(&super::tables::paper_table(&env, &by, task));
+    md.push_str(&super::tables::feature_reduction(&by, &health, task));
+    md.push_str(&super::health::section(&health, &super::tables::order(&by)));
+    md.push_str(&super::tables::paper_table(&env, &by, &health, task));
     md.push_str(&super::tables::revisions(&by));
-    md.push_str(&super::claims::section(&by, task));
+    md.push_str(&super::claims::section(&by, task, paper_reduction(&env)));
     md.push_str("\n## Figures\n\n");
     for (file, caption) in &figures {
         let _ = write!(md, "![{caption}]({file})\n\n{caption}\n\n");
@@ -128,6 +137,80 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     write(dir, "report.md", &md)?;
     println!("{}", dir.join("report.md").display());
     Ok(())
+}
+
+/// `report --cross LINEAR,ADAPTIVE …`: prints, per pair of sweeps of one task, every claim's
+/// verdict under each schedule and each rule, and **robust** where all four agree.
+pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !dirs.is_empty() && dirs.len().is_multiple_of(2),
+        "--cross takes pairs of sweep folders, LINEAR,ADAPTIVE; got {}",
+        dirs.len()
+    );
+    let mut md = String::from(
+        "| task | claim | linear, symmetric (primary) | linear, one-sided | adaptive, symmetric (primary) | adaptive, one-sided | |\n|---|---|---|---|---|---|---|\n",
+    );
+    for pair in dirs.chunks(2) {
+        let judged = pair
+            .iter()
+            .map(|d| {
+                let (sweep, rows) = load(d)?;
+                let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
+                let by = by_cell(rows.iter().map(|row| &row.r));
+                let verdicts = super::claims::verdicts(&by, Task::of(&env));
+                Ok((env, verdicts))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let (env, linear) = &judged[0];
+        let (env2, adaptive) = &judged[1];
+        anyhow::ensure!(
+            env == env2,
+            "--cross {},{}: a pair must be of one task ({env} and {env2})",
+            pair[0].display(),
+            pair[1].display()
+        );
+        let names: Vec<&String> = {
+            let mut v: Vec<&String> = Vec::new();
+            for (n, _, _) in linear {
+                if !v.contains(&n) {
+                    v.push(n);
+                }
+            }
+            v
+        };
+        for name in names {
+            let words: Vec<String> = [linear, adaptive]
+                .into_iter()
+                .flat_map(|vs| {
+                    super::stats::Rule::ALL.into_iter().map(move |rule| {
+                        vs.iter()
+                            .find(|(n, r, _)| n == name && *r == rule)
+                            .map_or("—".to_string(), |(_, _, v)| v.short().to_string())
+                    })
+                })
+                .collect();
+            let robust = words.iter().all(|w| w == &words[0] && w != "—");
+            let claim = name.replace(" | ", ", ");
+            let _ = writeln!(
+                md,
+                "| {env} | {claim} | {} | {} |",
+                words.join(" | "),
+                if robust { "**robust**" } else { "" }
+            );
+        }
+    }
+    print!("{md}");
+    Ok(())
+}
+
+/// The paper's parameter reduction of its method against its opponents, in per cent
+/// (Tables 1 and 2).
+pub fn paper_reduction(env: &str) -> Option<f64> {
+    match env {
+        "pr2" => Some(99.67),
+        "centipede" => Some(99.86),
+        _ => None,
+    }
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
@@ -176,22 +259,30 @@ fn results_csv(rows: &[Row], mkey: &str) -> String {
     csv
 }
 
-/// Per (variant, k): the seeds, mean, sample sd and 95 % Student-t interval of the measure.
-fn summary_csv(by: &By, mkey: &str) -> String {
-    let mut csv = String::from("variant,k,n,mean,sd,ci95_lo,ci95_hi,seed_values\n");
+/// Per (variant, k): the seeds, mean, sample sd and 95 % Student-t interval of the measure,
+/// and its PPO health.
+fn summary_csv(by: &By, health: &super::health::HealthBy, mkey: &str) -> String {
+    let mut csv = String::from(
+        "variant,k,n,mean,sd,ci95_lo,ci95_hi,seed_values,median_approx_kl,median_kl_batch,median_clip_frac,large_kl_share\n",
+    );
     for ((v, k), rs) in by {
         let xs: Vec<f64> = rs.iter().map(|r| r.metric(mkey)).collect();
         let s = summary(&xs);
         let values: Vec<String> = xs.iter().map(|x| format!("{x}")).collect();
+        let h = health.get(&(v.clone(), *k));
         let _ = writeln!(
             csv,
-            "{v},{k},{},{},{},{},{},{}",
+            "{v},{k},{},{},{},{},{},{},{},{},{},{}",
             s.n,
             s.mean,
             cell(Some(s.sd)),
             cell(Some(s.mean - s.half_width)),
             cell(Some(s.mean + s.half_width)),
-            values.join(" ")
+            values.join(" "),
+            cell(h.map(|h| h.median_kl)),
+            cell(h.map(|h| h.median_kl_batch)),
+            cell(h.map(|h| h.median_clip)),
+            cell(h.map(|h| h.large_share)),
         );
     }
     csv

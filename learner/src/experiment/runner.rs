@@ -3,7 +3,9 @@
 //! `runs/<name>/`.
 
 use super::preset::{Preset, Run, VARIANTS};
-use super::record::{RunResult, RunTime, config_obs, read_json, write_json};
+use super::record::{
+    HEARTBEAT_S, OpenStart, RunResult, RunTime, config_obs, read_json, write_json,
+};
 use super::revision::Pinned;
 use crate::cpu::CpuClock;
 use anyhow::Context;
@@ -17,6 +19,9 @@ use std::time::Instant;
 /// (`result.json` is written last, beside them).
 pub const PUBLISHED: [&str; 4] = ["config.toml", "metrics.csv", "time.json", "describe.json"];
 
+/// The seed of every run's evaluation, recorded in its `result.json` as `eval.seed`.
+pub const EVAL_SEED: u64 = 12345;
+
 /// What one sweep command runs every run with.
 pub struct Setup<'a> {
     pub preset: &'a Preset,
@@ -29,6 +34,16 @@ pub struct Setup<'a> {
 /// the terminal. Ctrl-C (or SIGTERM) on the sweep is passed on, so the run checkpoints before
 /// the sweep stops.
 fn run_stdout(bins: &Pinned, args: &[String], what: &str) -> anyhow::Result<String> {
+    run_beating(bins, args, what, &mut |_| {})
+}
+
+/// [`run_stdout`], calling `beat` with the child's pid every [`HEARTBEAT_S`] while it runs.
+fn run_beating(
+    bins: &Pinned,
+    args: &[String],
+    what: &str,
+    beat: &mut dyn FnMut(u32),
+) -> anyhow::Result<String> {
     let mut child = Command::new(&bins.learner)
         .args(args)
         .env("GANGLION_ACTOR_BIN", &bins.actor)
@@ -44,9 +59,14 @@ fn run_stdout(bins: &Pinned, args: &[String], what: &str) -> anyhow::Result<Stri
         buf
     });
     let mut forwarded = false;
+    let mut last_beat = Instant::now();
     let status = loop {
         if let Some(s) = child.try_wait()? {
             break s;
+        }
+        if last_beat.elapsed().as_secs() >= HEARTBEAT_S {
+            beat(child.id());
+            last_beat = Instant::now();
         }
         if signals::stop_requested() && !forwarded {
             // SAFETY: kill(2) on our own child.
@@ -112,42 +132,66 @@ fn fresh_args(s: &Setup, run: &Run, work: &Path) -> Vec<String> {
     if let Some(obs) = s.preset.obs {
         args.extend(strings(&["--obs", obs]));
     }
+    if let Some(schedule) = s.preset.lr_schedule {
+        args.extend(strings(&["--lr-schedule", schedule.name()]));
+    }
     args
 }
 
 /// Trains `run` in `work` to its end: resumed from its newest checkpoint, or started (again)
 /// when the folder has none, e.g. when its checkpoints stayed on another machine. Its time
-/// over every start is kept in `work/time.json`.
+/// over every start is kept in `work/time.json`, which is written before `train` starts and
+/// refreshed while it runs, so a start killed with the sweep is counted too.
 fn train(s: &Setup, run: &Run, work: &Path) -> anyhow::Result<(TrainSummary, RunTime)> {
+    let time_path = work.join("time.json");
+    let mut time: RunTime = read_json(&time_path)?.unwrap_or_default();
+    if let Some(wall) = time.close_lost() {
+        eprintln!(
+            "{}: its last start died with its sweep; counted with the {wall:.0} s of its last heartbeat",
+            run.name
+        );
+    }
     if work.exists() {
         wait_for_lock(work)?;
-        if crate::run::latest_checkpoint(work).is_err() {
-            eprintln!(
-                "{}: no checkpoint to resume from; starting it again",
-                run.name
-            );
-            std::fs::remove_dir_all(work)
-                .with_context(|| format!("cannot remove {}", work.display()))?;
-        }
     }
-    let args = if work.exists() {
+    let resume = crate::run::latest_checkpoint(work).is_ok();
+    if work.exists() && !resume {
+        eprintln!(
+            "{}: no checkpoint to resume from; starting it again",
+            run.name
+        );
+        clear_except(work, "time.json")?;
+    }
+    let args = if resume {
         let w = work.display().to_string();
         strings(&["train", "--resume", "--run-dir", &w, "--json"])
     } else {
         fresh_args(s, run, work)
     };
+    std::fs::create_dir_all(work).with_context(|| format!("cannot create {}", work.display()))?;
     let clock = CpuClock::start();
+    let revision = s.bins.revision.clone();
+    let open = |used| {
+        let mut t = time.clone();
+        t.open = Some(OpenStart {
+            revision: revision.clone(),
+            used,
+        });
+        if let Err(e) = write_json(&time_path, &t) {
+            eprintln!("warning: {e:#}");
+        }
+    };
+    open(clock.sample(0.0));
     let what = format!("train {}", run.name);
-    let trained = run_stdout(s.bins, &args, &what).and_then(|out| {
+    let trained = run_beating(s.bins, &args, &what, &mut |pid| {
+        open(clock.sample(crate::cpu::tree_cpu_s(pid).unwrap_or(0.0)))
+    })
+    .and_then(|out| {
         TrainSummary::from_stdout(&out).with_context(|| format!("{what} printed no summary"))
     });
     // Time is summed across starts, including one that failed.
-    let time_path = work.join("time.json");
-    let mut time: RunTime = read_json(&time_path)?.unwrap_or_default();
     time.add(&clock.stop(), &s.bins.revision);
-    if work.exists() {
-        write_json(&time_path, &time)?;
-    }
+    write_json(&time_path, &time)?;
     let trained = trained?;
     anyhow::ensure!(
         !trained.interrupted,
@@ -155,6 +199,23 @@ fn train(s: &Setup, run: &Run, work: &Path) -> anyhow::Result<(TrainSummary, Run
         run.name
     );
     Ok((trained, time))
+}
+
+/// Removes everything in `dir` but the file `keep`.
+fn clear_except(dir: &Path, keep: &str) -> anyhow::Result<()> {
+    for e in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let path = e?.path();
+        if path.file_name().is_some_and(|n| n == keep) {
+            continue;
+        }
+        let gone = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        gone.with_context(|| format!("cannot remove {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// Runs one run of the sweep in `out/work/<name>/` and publishes it into `out/runs/<name>/`.
@@ -171,7 +232,7 @@ pub fn one_run(s: &Setup, run: &Run, out: &Path) -> anyhow::Result<()> {
         "--episodes",
         &episodes,
         "--seed",
-        "12345",
+        &EVAL_SEED.to_string(),
         "--json",
     ]);
     let eval: EvalSummary = run_json(s.bins, &eval_args, &format!("eval {}", run.name))?;

@@ -1,12 +1,15 @@
 //! Statistics over seeds: Student-t confidence intervals, Welch's test, and the three-valued
 //! verdict rule of the sweep reports.
 //!
-//! The rule is fixed here, before any result is seen, and the report prints it:
-//! - **worse**: X's mean is worse than Y's by more than the margin, and a one-sided Welch test
-//!   of "X is worse than Y" gives p < 0.05;
-//! - **not worse**: the 95 % Welch confidence interval of the difference X − Y lies entirely on
-//!   the good side of the margin;
-//! - anything else is **inconclusive** (too few seeds, or too much spread, to tell).
+//! The rules are fixed here, before any result is seen, and the report prints them. Both
+//! say **not worse** when the 95 % Welch confidence interval of the difference X − Y lies
+//! entirely on the good side of the margin, and **inconclusive** for anything that is neither.
+//! They differ in **worse**:
+//! - [`Rule::Symmetric`] (primary since the adaptive grids): the whole 95 % interval lies
+//!   beyond the margin, the mirror of "not worse";
+//! - [`Rule::OneSided`] (the rule of the first grids): X's mean is worse than Y's by more than
+//!   the margin, and a one-sided Welch test of "X is worse than Y" gives p < 0.05, a weaker
+//!   test than its "not worse".
 
 /// Two-sided confidence level of every interval.
 pub const LEVEL: f64 = 0.95;
@@ -94,18 +97,45 @@ pub enum Comparison {
     Inconclusive,
 }
 
+/// Which rule says "worse" (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rule {
+    Symmetric,
+    OneSided,
+}
+
+impl Rule {
+    /// Both, the primary first.
+    pub const ALL: [Rule; 2] = [Rule::Symmetric, Rule::OneSided];
+
+    /// How a verdict line names its rule.
+    pub fn label(self) -> &'static str {
+        match self {
+            Rule::Symmetric => "symmetric rule, primary",
+            Rule::OneSided => "one-sided rule",
+        }
+    }
+}
+
 /// Compares X (`x`, one value per seed) against Y (`y`) with a relative `margin` (0.25 means
-/// "25 % worse than Y's mean"). Also returns the one-sided p-value of "X is worse".
-pub fn compare(x: &[f64], y: &[f64], better: Better, margin: f64) -> (Comparison, Option<f64>) {
+/// "25 % worse than Y's mean") under `rule`. Also returns the one-sided p-value of "X is
+/// worse".
+pub fn compare(
+    x: &[f64],
+    y: &[f64],
+    better: Better,
+    margin: f64,
+    rule: Rule,
+) -> (Comparison, Option<f64>) {
     let Some(w) = welch(x, y) else {
         return (Comparison::Inconclusive, None);
     };
     let ym = summary(y).mean;
     let m = margin * ym.abs();
-    // Orient so that a positive difference is X being worse; `hi` bounds it from above.
-    let (d, hi) = match better {
-        Better::Lower => (w.diff, w.hi),
-        Better::Higher => (-w.diff, -w.lo),
+    // Orient so that a positive difference is X being worse; [lo, hi] is its interval.
+    let (d, lo, hi) = match better {
+        Better::Lower => (w.diff, w.lo, w.hi),
+        Better::Higher => (-w.diff, -w.hi, -w.lo),
     };
     let p = if w.se > 0.0 {
         1.0 - t_cdf(d / w.se, w.df)
@@ -114,7 +144,11 @@ pub fn compare(x: &[f64], y: &[f64], better: Better, margin: f64) -> (Comparison
     } else {
         1.0
     };
-    let verdict = if d > m && p < ALPHA {
+    let worse = match rule {
+        Rule::Symmetric => lo > m,
+        Rule::OneSided => d > m && p < ALPHA,
+    };
+    let verdict = if worse {
         Comparison::Worse
     } else if hi < m {
         Comparison::NotWorse
@@ -258,27 +292,64 @@ mod tests {
     fn the_three_verdicts() {
         let y = [1.0, 1.02, 0.98];
         // Far worse and tight: worse.
-        let (v, p) = compare(&[2.0, 2.1, 1.9], &y, Better::Lower, 0.25);
+        let (v, p) = compare(&[2.0, 2.1, 1.9], &y, Better::Lower, 0.25, Rule::OneSided);
         assert_eq!(v, Comparison::Worse, "{p:?}");
         // Equal and tight: not worse.
         assert_eq!(
-            compare(&[1.0, 1.01, 0.99], &y, Better::Lower, 0.25).0,
+            compare(&[1.0, 1.01, 0.99], &y, Better::Lower, 0.25, Rule::OneSided).0,
             Comparison::NotWorse
         );
         // Wide spread: inconclusive.
         assert_eq!(
-            compare(&[0.2, 2.5, 1.0], &y, Better::Lower, 0.25).0,
+            compare(&[0.2, 2.5, 1.0], &y, Better::Lower, 0.25, Rule::OneSided).0,
             Comparison::Inconclusive
         );
         // Higher is better: a lower speed is worse.
         assert_eq!(
-            compare(&[0.5, 0.52, 0.48], &y, Better::Higher, 0.2).0,
+            compare(&[0.5, 0.52, 0.48], &y, Better::Higher, 0.2, Rule::OneSided).0,
             Comparison::Worse
         );
         // One seed cannot decide.
         assert_eq!(
-            compare(&[5.0], &y, Better::Lower, 0.25).0,
+            compare(&[5.0], &y, Better::Lower, 0.25, Rule::OneSided).0,
             Comparison::Inconclusive
+        );
+    }
+
+    #[test]
+    fn the_symmetric_rule_says_worse_only_when_the_whole_interval_is_beyond_the_margin() {
+        let y = [1.0, 1.02, 0.98];
+        // Far worse and tight: worse under both.
+        let far = [2.0, 2.1, 1.9];
+        for rule in Rule::ALL {
+            assert_eq!(
+                compare(&far, &y, Better::Lower, 0.25, rule).0,
+                Comparison::Worse
+            );
+        }
+        // The mean is beyond the margin and p < 0.05, but the interval reaches back past it:
+        // worse one-sided, inconclusive symmetric (the C2 case of the first grids).
+        let x = [1.3, 1.5, 1.7];
+        let (one, p) = compare(&x, &y, Better::Lower, 0.25, Rule::OneSided);
+        let (sym, _) = compare(&x, &y, Better::Lower, 0.25, Rule::Symmetric);
+        assert_eq!(
+            (one, sym),
+            (Comparison::Worse, Comparison::Inconclusive),
+            "{p:?}"
+        );
+        // "Not worse" is one test under both.
+        let same = [1.0, 1.01, 0.99];
+        for rule in Rule::ALL {
+            assert_eq!(
+                compare(&same, &y, Better::Lower, 0.25, rule).0,
+                Comparison::NotWorse
+            );
+        }
+        // Higher is better: the interval of a speed far below is wholly beyond the margin.
+        let slow = [0.5, 0.52, 0.48];
+        assert_eq!(
+            compare(&slow, &y, Better::Higher, 0.2, Rule::Symmetric).0,
+            Comparison::Worse
         );
     }
 }

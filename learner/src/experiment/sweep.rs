@@ -30,6 +30,11 @@ pub fn planned_runs(sweep: &Value) -> Vec<String> {
             .map(String::from)
             .collect();
     }
+    grid(sweep).into_iter().map(|r| r.name).collect()
+}
+
+/// Every run of a sweep record's grid: seeds × dims × variants.
+pub fn grid(sweep: &Value) -> Vec<super::preset::Run> {
     let dims: Vec<usize> = sweep["dims"]
         .as_array()
         .into_iter()
@@ -42,9 +47,6 @@ pub fn planned_runs(sweep: &Value) -> Vec<String> {
         .filter_map(|n| VARIANTS.iter().position(|v| v.0 == n))
         .collect();
     runs(&dims, seeds, &variants)
-        .into_iter()
-        .map(|r| r.name)
-        .collect()
 }
 
 /// The revisions of the binaries a sweep record says ran in it: `revisions`, or for folders

@@ -1,6 +1,7 @@
 //! The report's header and tables: the sweep's record, the result per (variant, k) with its
 //! 95 % interval and every seed's value, the paper's Tables 1 and 2, and the revisions.
 
+use super::health::{HealthBy, mark};
 use super::preset::VARIANTS;
 use super::record::RunResult;
 use super::report::{By, Task};
@@ -53,6 +54,14 @@ pub fn decimals(task: Task) -> usize {
     }
 }
 
+/// The cells in the tables' order: variants in `VARIANTS` order, k from large to small.
+pub fn order(by: &By) -> Vec<(String, u64)> {
+    ordered(by)
+        .into_iter()
+        .map(|(key, _)| key.clone())
+        .collect()
+}
+
 /// Variants in `VARIANTS` order, k from large to small.
 fn ordered<'a, 'b>(by: &'b By<'a>) -> Vec<(&'b (String, u64), &'b Vec<&'a RunResult>)> {
     let order = |v: &str| {
@@ -84,17 +93,19 @@ pub fn header(sweep: &Value, by: &By) -> String {
     };
     let _ = writeln!(
         s,
-        "- machine: {}\n- command(s): {}\n- task {}, observation set `{}`; {} steps per run; dims {}; variants {}; {}; {} actors; eval: {} fresh episodes, seed 12345",
+        "- machine: {}\n- command(s): {}\n- task {}, observation set `{}`; {} steps per run; lr schedule {}; dims {}; variants {}; {}; {} actors; eval: {} fresh episodes, seed {}",
         sweep["machine"].as_str().unwrap_or("?"),
         commands(sweep),
         sweep["env"].as_str().unwrap_or("?"),
         obs.join("`, `"),
         sweep["steps"],
+        sweep["lr_schedule"].as_str().unwrap_or("linear"),
         sweep["dims"],
         super::sweep::sweep_variants(sweep).join(", "),
         seeds_per_cell(sweep, by),
         sweep["actors"],
-        sweep["eval_episodes"]
+        sweep["eval_episodes"],
+        eval_seeds(by)
     );
     let _ = writeln!(s, "{}", completeness(sweep, by));
     let runs: Vec<&&RunResult> = by.values().flatten().collect();
@@ -105,6 +116,20 @@ pub fn header(sweep: &Value, by: &By) -> String {
         runs.iter().map(|r| r.cpu_s).sum::<f64>() / 3600.0
     );
     s
+}
+
+/// The runs' eval seeds: those their `result.json` records, and 12345 for runs from before it
+/// was recorded (the runner's seed then, hard-coded).
+fn eval_seeds(by: &By) -> String {
+    let mut seeds: Vec<u64> = by
+        .values()
+        .flatten()
+        .map(|r| r.eval.seed.unwrap_or(super::runner::EVAL_SEED))
+        .collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let list: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    list.join(", ")
 }
 
 /// Every command that ran in the sweep folder, as inline code.
@@ -164,7 +189,7 @@ pub fn values(rs: &[&RunResult], task: Task) -> Vec<f64> {
 }
 
 /// The final measure by k (mean ± 95 % interval), then every (variant, k) with its seeds.
-pub fn feature_reduction(by: &By, task: Task) -> String {
+pub fn feature_reduction(by: &By, health: &HealthBy, task: Task) -> String {
     let mut s = String::new();
     let ks = ks(by);
     let d = decimals(task);
@@ -190,7 +215,8 @@ pub fn feature_reduction(by: &By, task: Task) -> String {
         for k in &ks {
             match by.get(&(v.to_string(), *k)) {
                 Some(rs) => {
-                    let _ = write!(s, " {} |", pm(&summary(&values(rs, task)), d));
+                    let m = mark(health, v, *k);
+                    let _ = write!(s, " {}{m} |", pm(&summary(&values(rs, task)), d));
                 }
                 None => {
                     let _ = write!(s, " — |");
@@ -202,7 +228,8 @@ pub fn feature_reduction(by: &By, task: Task) -> String {
     s.push_str(&per_seed(by, task));
     let _ = writeln!(
         s,
-        "\nThe same per (variant, k): `summary.csv`; per run: `results.csv`.\n"
+        "\n{} marks a cell whose PPO updates were large (see PPO health). The same per (variant, k): `summary.csv`; per run: `results.csv`.\n",
+        super::health::MARK
     );
     s
 }
@@ -259,7 +286,7 @@ fn per_seed(by: &By, task: Task) -> String {
 
 /// Tables 1 and 2: parameters by component beside the reference counts, wall and CPU minutes
 /// per 1M steps beside the paper's, and the result, each with its 95 % interval.
-pub fn paper_table(env: &str, by: &By, task: Task) -> String {
+pub fn paper_table(env: &str, by: &By, health: &HealthBy, task: Task) -> String {
     let mut s = String::new();
     let all: Vec<&RunResult> = by.values().flatten().copied().collect();
     let _ = writeln!(s, "## The paper's table: parameters, time and result\n");
@@ -298,7 +325,7 @@ pub fn paper_table(env: &str, by: &By, task: Task) -> String {
         let reference = reference_count(env, v, *k).map_or("—".into(), |n| n.to_string());
         let _ = writeln!(
             s,
-            "| {v} | {k} | {} | {} | {} | {} | {} | {reference} | {} | {} | {} | {paper} | {} |",
+            "| {v} | {k} | {} | {} | {} | {} | {} | {reference} | {} | {} | {} | {paper} | {}{} |",
             p.encoder,
             p.propagation,
             p.heads,
@@ -307,7 +334,8 @@ pub fn paper_table(env: &str, by: &By, task: Task) -> String {
             p.value,
             time(|r| r.wall_s),
             time(|r| r.cpu_s),
-            pm(&summary(&values(rs, task)), d)
+            pm(&summary(&values(rs, task)), d),
+            mark(health, v, *k)
         );
     }
     s

@@ -147,3 +147,22 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
         assert_eq!(state.params, before);
     }
 }
+
+#[test]
+fn batch_kl_is_the_closed_form_of_two_gaussians() {
+    // Identical policies are 0 apart.
+    let mu = [0.3f32, -1.0, 0.5, 2.0];
+    let ls = [0.1f32, -0.4];
+    assert_eq!(gauss_kl((&mu, &ls), (&mu, &ls), 2), 0.0);
+    // N(0, 1) against N(1, 2²): ln 2 + (1 + 1) / 8 − ½.
+    let two = 2f32.ln();
+    let kl = gauss_kl((&[0.0], &[0.0]), (&[1.0], &[two]), 1);
+    let want = 2f64.ln() + 0.25 - 0.5;
+    assert!((kl - want).abs() < 1e-7, "{kl} vs {want}");
+    // Averaged over rows, summed over action dims: two rows, one at 0 apart.
+    let kl2 = gauss_kl((&[0.0, 0.0], &[0.0]), (&[1.0, 0.0], &[0.0]), 1);
+    assert!((kl2 - 0.25).abs() < 1e-12, "{kl2}");
+    // Not symmetric: KL(old ‖ new) is the direction NerveNet measures.
+    let back = gauss_kl((&[1.0], &[two]), (&[0.0], &[0.0]), 1);
+    assert!((back - (-(2f64.ln()) + 2.5 - 0.5)).abs() < 1e-6, "{back}");
+}
