@@ -60,7 +60,8 @@ pub struct Checkpoint {
     /// Running discounted return per global env (reward scaling).
     pub ret_acc: Vec<f64>,
     pub adam: Adam,
-    /// Named u64 state: random streams (`rng.*`) and env cursors (`envs.*`).
+    /// Named u64 state: random streams (`rng.*`), env cursors (`envs.*`) and the adaptive
+    /// schedule's lr in force (`lr.adaptive`, an f64's bits).
     pub u64s: BTreeMap<String, Vec<u64>>,
     /// Named f32 state: the env cursors' actions (`envs.*`).
     pub f32s: BTreeMap<String, Vec<f32>>,
@@ -369,7 +370,7 @@ pub fn load(
     };
     let (mut rest, mut rest_f32) = (BTreeMap::new(), BTreeMap::new());
     for (name, (d, _, b)) in &map {
-        let extra = name.starts_with("rng.") || name.starts_with("envs.");
+        let extra = ["rng.", "envs.", "lr."].iter().any(|p| name.starts_with(p));
         match d {
             Dtype::U64 if extra => {
                 rest.insert(name.clone(), u64s(b.clone()));

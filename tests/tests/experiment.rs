@@ -372,3 +372,176 @@ fn a_clone_of_a_committed_sweep_continues_it_and_refuses_another_revision() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+/// `results.csv` without the columns that measure time or name the binary: what two sweeps of
+/// the same grid must share whatever ran them.
+fn results_without_times(out: &Path) -> Vec<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let timing = ["wall_s", "cpu_s", "others_share", "timed", "revision"];
+    let mut rows: Vec<Vec<(String, String)>> = lines
+        .map(|l| {
+            head.iter()
+                .zip(l.split(','))
+                .filter(|(h, _)| !timing.contains(h))
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect();
+    rows.sort();
+    rows
+}
+
+/// The verdict words of C1–C3 under each rule, in report order.
+fn c1_to_c3(out: &Path) -> Vec<String> {
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    report
+        .lines()
+        .filter(|l| {
+            ["- **C1 ", "- **C2 ", "- **C3 "]
+                .iter()
+                .any(|c| l.starts_with(c))
+        })
+        .map(|l| l.split(". ").next().unwrap_or(l).to_string())
+        .collect()
+}
+
+#[test]
+fn a_planned_sweep_run_as_parallel_jobs_equals_the_one_process_sweep() {
+    let p = IoxPrefix::new("plan");
+    let (one, par) = (tmp("plan-one"), tmp("plan-par"));
+    let whole = p
+        .learner()
+        .args(["experiment", "--preset", "mini", "--out"])
+        .arg(&one)
+        .output()
+        .expect("starts");
+    assert_ok(&whole, "the one-process mini sweep");
+    let plan = p
+        .learner()
+        .args(["experiment", "--preset", "mini", "--plan", "--out"])
+        .arg(&par)
+        .output()
+        .expect("starts");
+    assert_ok(&plan, "experiment --plan");
+    let lines = String::from_utf8_lossy(&plan.stdout).into_owned();
+    assert_eq!(lines.lines().count(), 16, "one command per run:\n{lines}");
+    assert!(lines.lines().all(|l| l.contains("--run ")), "{lines}");
+    assert!(
+        !par.join("runs").exists() || finished(&par).is_empty(),
+        "--plan trains nothing"
+    );
+    // Two jobs at a time, as `xargs -P 2` runs them, in the prefix's environment.
+    let mut xargs = Command::new("xargs")
+        .args(["-P", "2", "-I{}", "sh", "-c", "{}"])
+        .env("GANGLION_IOX_PREFIX", &p.0)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("xargs");
+    use std::io::Write as _;
+    xargs
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(lines.as_bytes())
+        .expect("feeds the plan");
+    let jobs = xargs.wait_with_output().expect("xargs ends");
+    assert_ok(&jobs, "the plan's jobs");
+    assert_eq!(finished(&par).len(), 16);
+    // A finished job run again leaves its run alone.
+    let first = lines.lines().next().expect("a line");
+    let before = finished(&par);
+    let again = Command::new("sh")
+        .args(["-c", first])
+        .env("GANGLION_IOX_PREFIX", &p.0)
+        .output()
+        .expect("sh");
+    assert_ok(&again, "a finished job again");
+    not_rerun(&before, &finished(&par));
+    let report = p
+        .learner()
+        .arg("report")
+        .arg(&par)
+        .output()
+        .expect("starts");
+    assert_ok(&report, "report of the planned sweep");
+    assert_eq!(results_without_times(&par), results_without_times(&one));
+    assert_eq!(c1_to_c3(&par), c1_to_c3(&one));
+    assert_eq!(
+        c1_to_c3(&one).len(),
+        8,
+        "C1, C2 and C3 twice, C3 by heads twice"
+    );
+    // A job for a run the sweep does not plan is one clear error.
+    let stray = p
+        .learner()
+        .args(["experiment", "--run", "mlp-k99-s1", "--out"])
+        .arg(&par)
+        .output()
+        .expect("starts");
+    assert!(!stray.status.success());
+    let err = String::from_utf8_lossy(&stray.stderr);
+    assert!(
+        err.contains("--run mlp-k99-s1: not a run of the sweep"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_start_killed_with_its_sweep_is_counted_in_time_json() {
+    let p = IoxPrefix::new("lost");
+    let out = tmp("lost");
+    let sweep = || {
+        let mut c = p.learner();
+        c.args([
+            "experiment",
+            "--preset",
+            "mini",
+            "--dims",
+            "2",
+            "--seeds",
+            "1",
+        ])
+        .args(["--variants", "mlp", "--steps", "81920", "--out"])
+        .arg(&out);
+        c
+    };
+    let mut child = sweep()
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("starts");
+    let work = out.join("work/mlp-k2-s1");
+    let t0 = Instant::now();
+    // The start is open in time.json before train writes anything.
+    while !std::fs::read_to_string(work.join("time.json")).is_ok_and(|t| t.contains("\"open\"")) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no open start in time.json"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(child.id(), libc::SIGKILL);
+    let _ = child.wait();
+    let again = sweep().output().expect("starts");
+    assert_ok(&again, "the sweep after the kill");
+    let time: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("runs/mlp-k2-s1/time.json")).expect("time.json"),
+    )
+    .expect("JSON");
+    assert_eq!(
+        (time["starts"].as_u64(), time["lost_starts"].as_u64()),
+        (Some(2), Some(1)),
+        "{time}"
+    );
+    assert!(time.get("open").is_none(), "{time}");
+    let result: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("runs/mlp-k2-s1/result.json")).expect("result.json"),
+    )
+    .expect("JSON");
+    assert_eq!(result["starts"], 2, "{result}");
+    assert_eq!(result["eval"]["seed"], 12345, "{result}");
+}

@@ -344,3 +344,97 @@ fn issue_14_observation_sets_are_chosen_recorded_and_checked() {
     assert_eq!(bad.status.code(), Some(2), "{e}");
     assert!(e.contains("--obs") && e.contains("offers nervenet"), "{e}");
 }
+
+#[test]
+fn an_adaptive_run_resumed_midway_keeps_its_lr_and_its_bits() {
+    let dir = tmp("adaptive");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let cfg = dir.join("ad.toml");
+    // A target this low makes NerveNet's rule move the lr at every iteration.
+    std::fs::write(
+        &cfg,
+        "lr_schedule = \"adaptive\"\ntarget_kl = 0.001\ncheckpoint_every = 2\n",
+    )
+    .expect("write");
+    let c = cfg.display().to_string();
+    let run = |name: &str, extra: &[&str]| {
+        let d = dir.join(name).display().to_string();
+        let base = [
+            "train", "--actors", "0", "--envs", "8", "--record", "none", "--seed", "4",
+        ];
+        let out = learner(&[&base[..], &["--run-dir", &d, "--json"], extra].concat());
+        assert_ok(&out, format_args!("train {name} {extra:?}"));
+        out
+    };
+    let whole = run("whole", &["--config", &c, "--steps", "16384"]);
+    run("split", &["--config", &c, "--steps", "8192"]);
+    let resumed = run("split", &["--resume", "--steps", "16384"]);
+    let lrs = |name: &str| -> Vec<(u64, f64, Option<f64>)> {
+        metrics(&dir.join(name))
+            .iter()
+            .map(|r| (r.iteration, r.lr, r.kl_batch))
+            .collect()
+    };
+    let (a, b) = (lrs("whole"), lrs("split"));
+    assert_eq!(a.len(), 8);
+    assert_eq!(
+        a, b,
+        "the resumed run's lr or batch KL left the uninterrupted one's"
+    );
+    // The lr moved by NerveNet's factors, /2 or ×1.5, and the batch KL is logged.
+    assert!(
+        a.windows(2)
+            .any(|w| [0.5, 1.5].contains(&(w[1].1 / w[0].1))),
+        "{a:?}"
+    );
+    assert!(
+        a.iter()
+            .all(|r| r.2.is_some_and(|kl| kl.is_finite() && kl >= 0.0))
+    );
+    assert!(same_tensors(
+        &summary(&whole).checkpoint,
+        &summary(&resumed).checkpoint
+    ));
+    let text = std::fs::read_to_string(dir.join("whole/config.toml")).expect("config");
+    assert!(
+        text.contains("lr_schedule = \"adaptive\"") && !text.contains("anneal_lr"),
+        "{text}"
+    );
+    // The schedule is the run's: a resumed run refuses another.
+    let d = dir.join("split").display().to_string();
+    let out = learner(&[
+        "train",
+        "--resume",
+        "--run-dir",
+        &d,
+        "--lr-schedule",
+        "constant",
+    ]);
+    refused(
+        &out,
+        &["--lr-schedule constant: a resumed run keeps the schedule of its config.toml"],
+    );
+}
+
+#[test]
+fn an_old_anneal_lr_trains_as_its_schedule_and_a_contradiction_is_refused() {
+    let dir = tmp("anneal");
+    let out = train_with_config(&dir, "anneal_lr = false\n", &[]);
+    assert_ok(&out, "anneal_lr = false");
+    let text = std::fs::read_to_string(dir.join("run/config.toml")).expect("config");
+    assert!(
+        text.contains("lr_schedule = \"constant\"") && !text.contains("anneal_lr"),
+        "{text}"
+    );
+    let out = train_with_config(
+        &tmp("anneal2"),
+        "anneal_lr = true\nlr_schedule = \"adaptive\"\n",
+        &[],
+    );
+    refused(
+        &out,
+        &["lr_schedule = \"adaptive\": disagrees with anneal_lr = true"],
+    );
+    let out = train_with_config(&tmp("anneal3"), "target_kl = 1e300\n", &[]);
+    refused(&out, &["target_kl = 1e300 is out of range (0, 1]"]);
+}
