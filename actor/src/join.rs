@@ -10,7 +10,7 @@
 use crate::{Actor, Exit, Restore};
 use ganglion_common::run::RunSection;
 use ganglion_common::signals;
-use ganglion_common::wire::{self, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side};
+use ganglion_wire::{self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side};
 use std::path::Path;
 use std::time::{Duration, Instant};
 

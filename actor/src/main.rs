@@ -15,12 +15,12 @@ mod join;
 use clap::Parser;
 use ganglion_common::checkpoint;
 use ganglion_common::env::EnvSpec;
-use ganglion_common::episode::{EnvCursor, EnvTracker};
 use ganglion_common::policy::Policy;
-use ganglion_common::rollout::{EnvGroup, RolloutMut};
 use ganglion_common::run::{PipelineFile, RunSection};
 use ganglion_common::signals;
-use ganglion_common::wire::{self, RolloutHeader};
+use ganglion_rollout::episode::{EnvCursor, EnvTracker};
+use ganglion_rollout::{EnvGroup, RolloutMut};
+use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -162,7 +162,8 @@ impl Actor {
             (wire::EnvStart::Restore, None) => anyhow::bail!("nothing to restore the envs from"),
         };
         if let Some(dir) = record_dir
-            && let Some(rec) = run.recorder(dir, slot, incarnation, env.as_ref(), e)?
+            && let Some(rec) =
+                ganglion_record::for_run(run, dir, slot, incarnation, env.as_ref(), e)?
         {
             group.set_recorder(rec);
         }

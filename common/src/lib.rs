@@ -1,36 +1,40 @@
-//! ganglion-common: everything the ganglion actor and learner processes share.
+//! ganglion-common: the core every ganglion process and the Python package share: tasks,
+//! policies and the files of a run. It knows no transport and no recording format, so the
+//! Python extension and the offline tools link only this and what it re-exports.
 //!
-//! - [`robot`]: MJCF robots, their rapier multibody and their joint graph;
-//! - [`env`]: the [`env::Env`] trait and the PR2 reach and Centipede tasks;
-//! - [`nn`]: flat parameters, layers with hand-written backward passes on faer, Adam;
+//! - [`robot`] (the `ganglion-robot` crate): MJCF robots, their rapier multibody and graph;
+//! - [`nn`] (`ganglion-nn`): flat parameters, layers with hand-written backward passes, Adam;
+//! - [`rng`] (`ganglion-rng`): the deterministic random streams every seed goes through;
+//! - [`env`]: the [`env::Env`] trait, the tasks and their observation sets;
 //! - [`policy`]: the mlp, nervenet and individual policies with their value net;
-//! - [`episode`]: each env's place in its episode, for metrics and exact resume;
-//! - [`knob`]: the valid range of every numeric setting, and the error a bad value gives;
-//! - [`metrics`]: what `train` reports: `metrics.csv` rows and the `--json` summary;
-//! - [`record`]: MCAP recordings of every episode, and reading them back;
-//! - [`rollout`]: collection into flat rollout buffers;
-//! - [`run`]: the run folder's files every process of a run reads;
+//! - [`norm`]: running observation statistics and the frozen normaliser;
+//! - [`checkpoint`]: safetensors checkpoints of the learner's whole state;
 //! - [`trained`]: a trained policy read back from its checkpoint, ready to act;
-//! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent;
-//! - [`wire`]: the iceoryx2 services, headers and checks between learner and actors;
-//! - [`rng`]: the deterministic random streams every seed goes through.
+//! - [`run`]: a run's `config.toml` (`[run]`, `[task]`, `[ppo]`), its folder and lock;
+//! - [`knob`]: the valid range of every numeric setting, and the error a bad value gives;
+//! - [`metrics`]: what `train` and `eval` report: `metrics.csv` rows and JSON summaries;
+//! - [`cpu`]: CPU time of a process tree and of the machine, for timed runs;
+//! - [`bins`]: where the actor binary is;
+//! - [`signals`]: Ctrl-C as a polled flag, and dying with the parent.
+//!
+//! Recordings are `ganglion-record`, rollout collection `ganglion-rollout`, and the iceoryx2
+//! services and the Zenoh link `ganglion-wire`.
 
+pub use ganglion_nn as nn;
+pub use ganglion_rng as rng;
+pub use ganglion_robot as robot;
+
+pub mod bins;
 pub mod checkpoint;
+pub mod cpu;
 pub mod env;
-pub mod episode;
 pub mod knob;
 pub mod metrics;
-pub mod nn;
 pub mod norm;
 pub mod policy;
-pub mod record;
-pub mod rng;
-pub mod robot;
-pub mod rollout;
 pub mod run;
 pub mod signals;
 pub mod trained;
-pub mod wire;
 
 /// The everyday types.
 pub mod prelude {

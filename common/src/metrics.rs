@@ -251,7 +251,22 @@ mod tests {
     fn header_keeps_the_published_column_names() {
         assert_eq!(
             header(),
-            "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s"
+            "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/kl_batch,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s"
+        );
+    }
+
+    #[test]
+    fn a_file_from_before_the_batch_kl_reads_without_it() {
+        let path = tmp("old.csv");
+        std::fs::write(
+            &path,
+            "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s\n2048,1,0.2,9000,16,-78.4,100,-0.004,31.6,9.9,0.0015,0.0098,-0.06,12.0,0,0.0003,0.19,0.03\n",
+        )
+        .expect("write");
+        let rows = read(&path).expect("an old file reads");
+        assert_eq!(
+            (rows.len(), rows[0].kl_batch, rows[0].approx_kl),
+            (1, None, 0.0015)
         );
     }
 

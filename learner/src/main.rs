@@ -1,32 +1,18 @@
 //! ganglion-learner: the learner process and the user's command line.
 //!
-//! This binary is glue: it parses the command line, dispatches one function per subcommand
-//! and prints. The robots, envs and everything else live in `ganglion-common`.
-
-mod bench;
-mod config;
-mod cpu;
-mod describe;
-mod eval;
-mod experiment;
-mod live;
-mod net;
-mod pipeline;
-mod ppo;
-mod progress;
-mod replay;
-mod rollout;
-mod run;
-mod supervisor;
-mod train;
-mod train_args;
-mod transfer;
-mod watch;
+//! This binary is glue: it parses the command line and dispatches one function per
+//! subcommand: the training process and the offline commands of the `ganglion_learner`
+//! library, and the sweeps of `ganglion-experiment`.
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 use ganglion_common::env::{EnvKind, ObsSet};
 use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind, PolicySpec};
+use ganglion_common::run::ppo as config;
+use ganglion_experiment as experiment;
+use ganglion_learner::cmd::{bench, describe, episode_hash as rollout, eval, replay};
+use ganglion_learner::live;
+use ganglion_learner::train::{self, args as train_args, endpoints as net};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use train_args::{Flag, TrainArgs};
@@ -118,7 +104,7 @@ enum Command {
         /// The learning-rate schedule, over the --config file's `lr_schedule`: linear (to 0
         /// at the end), adaptive (NerveNet's rule on the batch KL, steering to `target_kl`)
         /// or constant [default: linear].
-        #[arg(long, value_enum)]
+        #[arg(long, value_parser = parse_lr_schedule)]
         lr_schedule: Option<config::LrSchedule>,
         /// End with one JSON summary line on stdout.
         #[arg(long)]
@@ -323,6 +309,10 @@ fn parse_head(s: &str) -> Result<HeadKind, String> {
 }
 
 fn parse_sharing(s: &str) -> Result<HeadSharing, String> {
+    s.parse()
+}
+
+fn parse_lr_schedule(s: &str) -> Result<config::LrSchedule, String> {
     s.parse()
 }
 

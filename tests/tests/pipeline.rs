@@ -2,12 +2,12 @@
 //! prefix: split invariance, a killed actor, a killed learner, a rogue publisher, Ctrl-C and
 //! resume.
 
-use ganglion_common::rollout::RolloutShape;
-use ganglion_common::wire::{self, RolloutHeader};
+use ganglion_rollout::RolloutShape;
 use ganglion_tests::{
     IoxPrefix, alive, assert_ok, checkpoint, metrics, same_tensors, signal, spawn_train, summary,
     tmp, train, wait_children, wait_iterations,
 };
+use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::Path;
 use std::time::{Duration, Instant};
 

@@ -190,7 +190,7 @@ fn replay_verify_passes_on_both_robots_and_fails_on_an_altered_file() {
 
 /// Copies `src` to `dst` with the 10th /step message's first observation float nudged.
 fn alter_one_observation(src: &Path, dst: &Path) {
-    use ganglion_common::record::Step;
+    use ganglion_record::Step;
     let bytes = std::fs::read(src).expect("recording");
     let mut w = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(dst).expect("create"),
@@ -349,7 +349,7 @@ struct ChunkAt {
 }
 
 fn chunk_episodes(bytes: &[u8]) -> Vec<ChunkAt> {
-    use ganglion_common::record::Step;
+    use ganglion_record::Step;
     let summary = mcap::Summary::read(bytes)
         .expect("summary")
         .expect("a finished file");

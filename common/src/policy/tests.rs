@@ -101,7 +101,7 @@ fn policy_loss_grad_matches_finite_difference_f64() {
             let ret: Vec<f64> = (0..rows).map(|_| rng.normal()).collect();
             let g = loss_grad(&pol, &p, &obs, &act, &ret, rows);
             let name = format!("{env} {} k={} head={}", spec.kind, spec.k, spec.head.name());
-            crate::nn::tests::check_grad(
+            crate::nn::gradcheck::check_grad(
                 &name,
                 &mut p.clone(),
                 &g,
