@@ -236,3 +236,9 @@ pub fn wait_iterations(dir: &Path, n: usize) {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// A TCP port of 127.0.0.1 nothing listens on right now.
+pub fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
+    l.local_addr().expect("local address").port()
+}

@@ -2,14 +2,8 @@
 //! `foxglove.sdk.v1`, in `tests/py/live_client.py`) subscribes to `/tf` and `/metrics` of a
 //! running `train --live` and decodes one message of each.
 
-use ganglion_tests::{IoxPrefix, assert_ok, signal, spawn_train, tmp};
+use ganglion_tests::{IoxPrefix, assert_ok, free_port, signal, spawn_train, tmp};
 use std::process::Command;
-
-/// A port nothing listens on right now.
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
-    l.local_addr().expect("local address").port()
-}
 
 fn live_client(port: u16) -> serde_json::Value {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/live_client.py");

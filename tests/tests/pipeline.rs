@@ -230,12 +230,12 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     assert!(e.contains("another learner"), "{e}");
 }
 
-/// Issue 12: an actor that dies right after sending leaves its rollout taken; its successor's
+/// An actor that dies right after sending leaves its rollout taken; its successor's
 /// first rollout of the same version must not leave the learner's cursors behind its envs, or a
 /// later `--resume` restores them from the wrong state (which the learner detects: a restored
 /// env's first observation must be the one its last rollout ended on).
 #[test]
-fn issue_12_an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
+fn an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
     let p = IoxPrefix::new("after_send");
     let dir = tmp("after_send");
     std::fs::create_dir_all(&dir).expect("run folder parent");

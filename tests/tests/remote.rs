@@ -5,19 +5,13 @@
 //! namespaces joined by a veth pair.
 
 use ganglion_tests::{
-    IoxPrefix, assert_ok, bin, checkpoint, same_tensors, signal, spawn_train, tmp, train,
-    wait_iterations,
+    IoxPrefix, assert_ok, bin, checkpoint, free_port, same_tensors, signal, spawn_train, tmp,
+    train, wait_iterations,
 };
 use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
 const STEPS: &str = "16384";
-
-/// A TCP port nothing listens on right now.
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
-    l.local_addr().expect("local address").port()
-}
 
 /// `ganglion-actor --connect at --actor-id slot` under prefix `p`, wrapped in `wrap` (e.g.
 /// `ip netns exec NS`).

@@ -1,4 +1,4 @@
-//! Issue 16: robots from MJCF files. Every shipped robot trains through the real binary, a run
+//! Robots from MJCF files. Every shipped robot trains through the real binary, a run
 //! on a robot file keeps its robot (eval and actor processes load it from config.toml), and a
 //! file the loader refuses gives one line naming its file and line.
 
@@ -24,7 +24,7 @@ const SHIPPED: [&str; 7] = [
 ];
 
 #[test]
-fn issue_16_every_shipped_robot_trains_50k_steps() {
+fn every_shipped_robot_trains_50k_steps() {
     for name in SHIPPED {
         let dir = tmp(&format!("robot-{name}"));
         let d = dir.display().to_string();
@@ -58,7 +58,7 @@ fn issue_16_every_shipped_robot_trains_50k_steps() {
 }
 
 #[test]
-fn issue_16_a_robot_run_evaluates_and_runs_actor_processes() {
+fn a_robot_run_evaluates_and_runs_actor_processes() {
     let p = IoxPrefix::new("robots");
     let dir = tmp("robot-actors");
     let d = dir.display().to_string();
@@ -108,7 +108,7 @@ fn issue_16_a_robot_run_evaluates_and_runs_actor_processes() {
 }
 
 #[test]
-fn issue_16_describe_reports_masses_and_refuses_with_file_and_line() {
+fn describe_reports_masses_and_refuses_with_file_and_line() {
     let out = learner(&["describe", "--robot", &asset("half_cheetah.xml"), "--json"]);
     assert_ok(&out, "describe --robot half_cheetah.xml");
     let j = ganglion_tests::last_json(&out);
@@ -171,7 +171,7 @@ fn train_centipede4_with(policy: &str, extra: &[&str], dir: &std::path::Path) ->
 }
 
 #[test]
-fn issue_16_nervenet_transfers_across_body_sizes_and_per_joint_policies_are_refused() {
+fn nervenet_transfers_across_body_sizes_and_per_joint_policies_are_refused() {
     let dir = tmp("transfer-nervenet");
     let ckpt = train_centipede4("nervenet", &dir);
     let eval = |robot: Option<&str>| {
@@ -217,7 +217,7 @@ fn issue_16_nervenet_transfers_across_body_sizes_and_per_joint_policies_are_refu
 }
 
 #[test]
-fn issue_16_individual_with_per_type_heads_transfers() {
+fn individual_with_per_type_heads_transfers() {
     let dir = tmp("transfer-per-type");
     let ckpt = train_centipede4_with("individual", &["--head-sharing", "per-type"], &dir);
     for other in ["centipede4.xml", "centipede8.xml"] {
@@ -243,7 +243,7 @@ fn issue_16_individual_with_per_type_heads_transfers() {
 }
 
 #[test]
-fn issue_16_a_task_table_sets_the_task_and_is_kept_in_the_run() {
+fn a_task_table_sets_the_task_and_is_kept_in_the_run() {
     let dir = tmp("task-table");
     std::fs::create_dir_all(&dir).expect("tmp dir");
     let cfg = dir.join("task.toml");

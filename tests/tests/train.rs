@@ -156,7 +156,7 @@ fn bad_config_is_a_one_line_error() {
 }
 
 #[test]
-fn issue_12_absurd_ppo_values_are_refused_naming_key_value_and_range() {
+fn absurd_ppo_values_are_refused_naming_key_value_and_range() {
     let dir = tmp("absurd");
     for (kv, range) in [
         ("lr = 1e300", "(0, 1]"),
@@ -183,7 +183,7 @@ fn issue_12_absurd_ppo_values_are_refused_naming_key_value_and_range() {
 }
 
 #[test]
-fn issue_12_extreme_but_legal_values_train() {
+fn extreme_but_legal_values_train() {
     let dir = tmp("extremes");
     let text = "gamma = 0.0\ngae_lambda = 0.0\nent_coef = 0.0\nvf_coef = 0.0\nmax_grad_norm = \"off\"\nobs_clip = \"off\"\n";
     let out = train_with_config(&dir, text, &[]);
@@ -204,7 +204,7 @@ fn issue_12_extreme_but_legal_values_train() {
 }
 
 #[test]
-fn issue_12_a_run_repeats_bit_identically_from_its_own_config_toml() {
+fn a_run_repeats_bit_identically_from_its_own_config_toml() {
     let (a, b, c) = (tmp("repeat_a"), tmp("repeat_b"), tmp("repeat_c"));
     let (da, db, dc) = (
         a.display().to_string(),
@@ -292,10 +292,10 @@ fn describe_counts_parameters_by_component() {
     );
 }
 
-/// Issue 14: `--obs` picks an observation set; the run records it, its actors and eval use it,
+/// `--obs` picks an observation set; the run records it, its actors and eval use it,
 /// `describe` shows it, and a set the task does not offer is refused.
 #[test]
-fn issue_14_observation_sets_are_chosen_recorded_and_checked() {
+fn observation_sets_are_chosen_recorded_and_checked() {
     let dir = tmp("obs_broadcast");
     let d = dir.display().to_string();
     let out = learner(&[
