@@ -133,8 +133,8 @@ impl Actor {
         let kind: EnvSpec = run.env_spec().map_err(anyhow::Error::msg)?;
         let spec = run.spec().map_err(anyhow::Error::msg)?;
         let env = kind.make();
-        let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
-            .map_err(|e| anyhow::anyhow!("config.toml: {e}"))?;
+        let policy =
+            Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("config.toml: {e}"))?;
         let e = run.envs_per_actor();
         let first_env = slot as usize * e;
         let start = wire::env_start(incarnation, resume.is_some());

@@ -84,8 +84,7 @@ impl TrainedPolicy {
         let env = run.env_spec().map_err(bad)?;
         let spec = run.spec().map_err(bad)?;
         let probe = env.make();
-        let policy =
-            Policy::new(spec, probe.graph(), probe.layout(), probe.action_dim()).map_err(bad)?;
+        let policy = Policy::for_env(spec, &*probe).map_err(bad)?;
         let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)?;
         Ok(TrainedPolicy {
             meta,

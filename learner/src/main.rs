@@ -85,9 +85,9 @@ enum Command {
         /// `ganglion-actor --run-dir D --actor-id K`, one per slot, started by hand.
         #[arg(long, default_value = "auto", value_parser = ["auto", "none"])]
         spawn: String,
-        /// Continue the run in --run-dir from its newest checkpoint, with its config.toml
-        /// (the command line's env, policy, seed, actor and record options are not used;
-        /// --steps sets a new total).
+        /// Continue the run in --run-dir from its newest checkpoint, with its config.toml: a
+        /// flag that contradicts it (env, obs, robot, policy, k, head, seed, actors, envs,
+        /// record) is refused, naming the flag; --steps sets a new total.
         #[arg(long)]
         resume: bool,
         /// Which episodes every collector records to MCAP in <run>/episodes/: all, none or

@@ -242,3 +242,59 @@ pub fn free_port() -> u16 {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a free port");
     l.local_addr().expect("local address").port()
 }
+
+/// Waits, up to `within`, until `ready()` holds; panics saying `what` did not happen.
+#[track_caller]
+pub fn wait_until(what: &str, within: Duration, mut ready: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !ready() {
+        assert!(
+            t0.elapsed() < within,
+            "{what} did not happen within {within:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The lines a child writes to stderr, read as they come by a thread, so a test can wait for
+/// a line and still see the whole log at the end.
+pub struct Lines(
+    std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    Option<std::thread::JoinHandle<()>>,
+);
+
+impl Lines {
+    /// Takes `child`'s piped stderr.
+    pub fn of_stderr(child: &mut Child) -> Lines {
+        use std::io::BufRead as _;
+        let err = child.stderr.take().expect("stderr is piped");
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        let t = std::thread::spawn(move || {
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                sink.lock().expect("lines").push(l);
+            }
+        });
+        Lines(lines, Some(t))
+    }
+
+    /// Waits up to `within` for a line containing `needle`.
+    #[track_caller]
+    pub fn wait_for(&self, needle: &str, within: Duration) {
+        wait_until(&format!("a stderr line with {needle:?}"), within, || {
+            self.0
+                .lock()
+                .expect("lines")
+                .iter()
+                .any(|l| l.contains(needle))
+        });
+    }
+
+    /// Every line so far, once the child has closed its stderr.
+    pub fn text(mut self) -> String {
+        if let Some(t) = self.1.take() {
+            let _ = t.join();
+        }
+        self.0.lock().expect("lines").join("\n")
+    }
+}

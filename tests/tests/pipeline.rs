@@ -5,7 +5,7 @@
 use ganglion_rollout::RolloutShape;
 use ganglion_tests::{
     IoxPrefix, alive, assert_ok, checkpoint, metrics, same_tensors, signal, spawn_train, summary,
-    tmp, train, wait_children, wait_iterations,
+    tmp, train, wait_children, wait_iterations, wait_until,
 };
 use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::Path;
@@ -217,7 +217,14 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
 
     // A second learner on a live run folder is refused.
     let busy = spawn_train(&p, &dir, &["--resume", "--steps", "81920"]);
-    std::thread::sleep(Duration::from_millis(500));
+    // It holds the folder's lock once its start is in pipeline.toml.
+    let started = |pid: u32| {
+        std::fs::read_to_string(dir.join("pipeline.toml"))
+            .is_ok_and(|t| t.contains(&format!("learner_pid = {pid}\n")))
+    };
+    wait_until("the second start", Duration::from_secs(60), || {
+        started(busy.id())
+    });
     let refused = p
         .learner()
         .args(["train", "--resume", "--run-dir", &dir.display().to_string()])

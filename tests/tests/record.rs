@@ -2,7 +2,7 @@
 //! Python reader rather than our own recording code; replay, verify, repair and bad files.
 
 use ganglion_tests::{
-    IoxPrefix, assert_ok, bin, last_json, signal, tmp, wait_children, wait_iterations,
+    IoxPrefix, assert_ok, bin, last_json, signal, tmp, wait_children, wait_iterations, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -243,8 +243,13 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
         .expect("learner starts");
     let actor = wait_children(child.id(), 1)[0];
     wait_iterations(&dir, 3);
-    // Mid-episode: episodes are 100 steps, iterations 256 per env.
-    std::thread::sleep(Duration::from_millis(150));
+    // Mid-episode: the file grows when an episode is flushed, and the next one has begun.
+    let file = dir.join("episodes/actor-0-0-0000.mcap");
+    let size = || std::fs::metadata(&file).map_or(0, |m| m.len());
+    let before = size();
+    wait_until("an episode flushed", Duration::from_secs(60), || {
+        size() > before
+    });
     signal(actor, libc::SIGKILL);
     let out = child.wait_with_output().expect("learner exits");
     assert_ok(&out, "train with a killed actor");

@@ -5,8 +5,8 @@
 //! namespaces joined by a veth pair.
 
 use ganglion_tests::{
-    IoxPrefix, assert_ok, bin, checkpoint, free_port, same_tensors, signal, spawn_train, tmp,
-    train, wait_iterations,
+    IoxPrefix, Lines, assert_ok, bin, checkpoint, free_port, same_tensors, signal, spawn_train,
+    tmp, train, wait_iterations,
 };
 use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
@@ -83,8 +83,12 @@ fn remote_actors_in_another_domain_learn_the_same_bits_as_in_process() {
     let (pl, pa) = (IoxPrefix::new("remote-l"), IoxPrefix::new("remote-a"));
     let at = format!("tcp/127.0.0.1:{}", free_port());
     // The actors start first: they wait for the learner.
-    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
-    std::thread::sleep(Duration::from_millis(500));
+    let mut actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
+    // Each says so once it listens for the learner's join announcement.
+    let said: Vec<Lines> = actors.iter_mut().map(Lines::of_stderr).collect();
+    for l in &said {
+        l.wait_for("joining the learner", Duration::from_secs(30));
+    }
     let dir = tmp("remote");
     let args = remote_args(&at);
     let learner = spawn_train(
@@ -148,20 +152,21 @@ fn a_killed_remote_actor_is_replaced_by_one_that_joins_and_the_run_finishes() {
     let dir = tmp("remote-kill");
     let mut args = remote_args(&at);
     args[1] = "65536".into();
-    let learner = spawn_train(
+    let mut learner = spawn_train(
         &pl,
         &dir,
         &args.iter().map(String::as_str).collect::<Vec<_>>(),
     );
+    let lines = Lines::of_stderr(&mut learner);
     let mut actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
     wait_iterations(&dir, 2);
     signal(actors[0].id(), libc::SIGKILL);
     let _ = actors[0].wait();
-    // Long enough to be presumed dead.
-    std::thread::sleep(Duration::from_secs(3));
+    // Its replacement starts once the learner has presumed it dead.
+    lines.wait_for("presumed dead", Duration::from_secs(60));
     actors[0] = actor(&pa, &[], &at, 0, &[]);
     let out = finish(learner, "train --listen with a killed actor");
-    let log = stderr(&out);
+    let log = lines.text();
     assert!(
         log.contains("remote actor 0") && log.contains("presumed dead"),
         "{log}"

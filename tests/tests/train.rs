@@ -438,3 +438,42 @@ fn an_old_anneal_lr_trains_as_its_schedule_and_a_contradiction_is_refused() {
     let out = train_with_config(&tmp("anneal3"), "target_kl = 1e300\n", &[]);
     refused(&out, &["target_kl = 1e300 is out of range (0, 1]"]);
 }
+
+#[test]
+fn resume_refuses_a_flag_that_contradicts_the_run_and_accepts_one_that_repeats_it() {
+    let dir = tmp("resume-flags");
+    let d = dir.display().to_string();
+    let first = learner(
+        &[
+            &["train", "--seed", "3", "--run-dir", &d, "--json"],
+            &SMALL[..],
+        ]
+        .concat(),
+    );
+    assert_ok(&first, "train");
+    for (flag, value, theirs) in [
+        ("--seed", "9", "seed = 3"),
+        ("--env", "centipede", "env = \"pr2\""),
+        ("--policy", "mlp", "policy = \"individual\""),
+        ("--feature-dim", "8", "feature_dim = 4"),
+    ] {
+        let out = learner(&["train", "--resume", "--run-dir", &d, flag, value]);
+        refused(&out, &[flag, theirs, "leave"]);
+    }
+    // The same values are no contradiction.
+    let again = learner(&[
+        "train",
+        "--resume",
+        "--run-dir",
+        &d,
+        "--seed",
+        "3",
+        "--env",
+        "pr2",
+        "--steps",
+        "4096",
+        "--json",
+    ]);
+    assert_ok(&again, "resume with the run's own seed and env");
+    assert_eq!(summary(&again).steps, 4096);
+}

@@ -39,8 +39,7 @@ fn recording_of(kind: EnvKind) -> &'static Path {
             head: HeadKind::Linear,
             sharing: HeadSharing::PerJoint,
         };
-        let policy =
-            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(1);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
         let mut groups = split_groups(kind, 9, 4, 1);

@@ -16,8 +16,7 @@ fn any_split_of_the_envs_collects_the_same_bits() {
             head: HeadKind::Linear,
             sharing: HeadSharing::PerJoint,
         };
-        let policy =
-            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(2);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
         let collect = |parts: usize| {
@@ -72,8 +71,7 @@ fn envs_restored_from_their_cursors_continue_bit_for_bit() {
             head: HeadKind::Linear,
             sharing: HeadSharing::PerJoint,
         };
-        let policy =
-            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(4);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
         // 3 envs, 3 iterations of 70 steps: pr2 episodes (100 steps) end mid-iteration.

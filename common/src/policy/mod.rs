@@ -179,6 +179,11 @@ enum BodyCache<T> {
 pub const INFER_ROWS: usize = 8;
 
 impl Policy {
+    /// The policy `spec` on `env`'s graph, observation layout and actions.
+    pub fn for_env(spec: PolicySpec, env: &dyn crate::env::Env) -> Result<Self, String> {
+        Policy::new(spec, env.graph(), env.layout(), env.action_dim())
+    }
+
     pub fn new(
         spec: PolicySpec,
         graph: &JointGraph,

@@ -30,7 +30,7 @@ fn specs() -> Vec<PolicySpec> {
 
 fn policy_for(env: EnvKind, spec: PolicySpec) -> Policy {
     let e = env.make();
-    Policy::new(spec, e.graph(), e.layout(), e.action_dim()).expect("valid spec")
+    Policy::for_env(spec, &*e).expect("valid spec")
 }
 
 /// A scalar loss touching μ, log σ and V: Σ_b wₗ·log π(a_b) + (V_b − R_b)² + c·H.

@@ -22,7 +22,7 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     let kind = env_spec.kind;
     let env = env_spec.make();
     let policy = spec
-        .map(|s| Policy::new(s, env.graph(), env.layout(), env.action_dim()))
+        .map(|s| Policy::for_env(s, &*env))
         .transpose()
         .map_err(|e| anyhow::anyhow!("--policy: {e}"))?;
     if as_json {

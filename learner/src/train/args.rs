@@ -79,6 +79,111 @@ impl TrainArgs {
         Ok(())
     }
 
+    /// Refuses a flag given to `--resume` that contradicts the run's `config.toml`, naming the
+    /// flag: a resumed run keeps its settings (a flag that repeats them is accepted).
+    pub fn check_resume(&self, file: &RunFile, cfg_path: &std::path::Path) -> anyhow::Result<()> {
+        let r = &file.run;
+        let spec = file.spec()?;
+        let env_spec = file.env_spec()?;
+        let differs = |flag: &str, given: bool, same: bool, theirs: String| {
+            if given && !same {
+                anyhow::bail!(
+                    "{flag}: the run in {} has {theirs}; a resumed run keeps its config.toml, so leave {flag} out (or start a new run)",
+                    cfg_path.parent().unwrap_or(cfg_path).display()
+                );
+            }
+            Ok(())
+        };
+        differs(
+            "--env",
+            self.env.given,
+            self.env.value == env_spec.kind,
+            format!("env = {:?}", r.env),
+        )?;
+        differs(
+            "--obs",
+            self.obs.is_some(),
+            self.obs == Some(env_spec.obs),
+            format!("obs = {:?}", env_spec.obs.name()),
+        )?;
+        let same_robot = self
+            .robot
+            .as_ref()
+            .and_then(|p| std::fs::canonicalize(p).ok())
+            .map(|p| p.display().to_string())
+            == r.robot;
+        differs(
+            "--robot",
+            self.robot.is_some(),
+            same_robot,
+            format!(
+                "robot = {:?}",
+                r.robot.as_deref().unwrap_or("the task's own")
+            ),
+        )?;
+        differs(
+            "--policy",
+            self.policy.given,
+            self.policy.value == spec.kind,
+            format!("policy = {:?}", r.policy),
+        )?;
+        differs(
+            "--feature-dim",
+            self.feature_dim.given,
+            self.feature_dim.value == spec.k,
+            format!("feature_dim = {}", r.feature_dim),
+        )?;
+        differs(
+            "--head",
+            self.head.given,
+            self.head.value == spec.head,
+            format!("head = {:?}", r.head),
+        )?;
+        differs(
+            "--head-sharing",
+            self.head_sharing.given,
+            self.head_sharing.value == spec.sharing,
+            format!("head sharing {:?}", spec.sharing.name()),
+        )?;
+        differs(
+            "--seed",
+            self.seed.given,
+            self.seed.value == r.seed,
+            format!("seed = {}", r.seed),
+        )?;
+        differs(
+            "--actors",
+            self.actors.given,
+            self.actors.value == r.actors,
+            format!("actors = {}", r.actors),
+        )?;
+        differs(
+            "--envs",
+            self.envs.is_some(),
+            self.envs == Some(r.envs),
+            format!("envs = {}", r.envs),
+        )?;
+        differs(
+            "--envs-per-actor",
+            self.envs_per_actor.given,
+            self.envs_per_actor.value == r.envs_per_actor(),
+            format!("{} envs per actor", r.envs_per_actor()),
+        )?;
+        differs(
+            "--record",
+            self.record.given,
+            self.record.value == r.record,
+            format!("record = {:?}", r.record),
+        )?;
+        differs(
+            "--rotate-mib",
+            self.rotate_mib.given,
+            self.rotate_mib.value == r.rotate_mib,
+            format!("rotate_mib = {}", r.rotate_mib),
+        )?;
+        Ok(())
+    }
+
     /// The `config.toml` of a new run: the `--config` file (a run's whole `config.toml`, or
     /// PPO settings alone) with the flags given on the command line over it.
     /// `steps_per_env` is recomputed from the result.

@@ -13,7 +13,7 @@ use crate::train::args::TrainArgs;
 use crate::train::pipeline::{Batch, Halt, Pipeline, PipelineArgs};
 use crate::train::progress::Progress;
 use anyhow::Context;
-use ganglion_common::checkpoint::{self, Checkpoint, Meta};
+use ganglion_common::checkpoint::{self, Meta};
 use ganglion_common::env::EnvSpec;
 use ganglion_common::metrics::{MetricsRow, MetricsWriter, TrainSummary};
 use ganglion_common::norm::Normaliser;
@@ -21,12 +21,11 @@ use ganglion_common::policy::Policy;
 use ganglion_common::run::PipelineFile;
 use ganglion_common::run::ppo::{LrSchedule, PpoConfig, adapt_lr};
 use ganglion_common::run::{self, RunFile};
-use ganglion_common::{rng::Rng, signals};
+use ganglion_common::signals;
 use ganglion_rollout::episode::EnvTracker;
 use ganglion_rollout::{EnvGroup, RolloutShape, collect_all};
 use ganglion_wire as wire;
 use ppo::LearnerState;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -369,8 +368,7 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     let r = &run_file.run;
     let (kind, spec) = (run_file.env_spec()?, run_file.spec()?);
     let env = kind.make();
-    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
-        .map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
+    let policy = Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
     let dir = args
         .run_dir
         .clone()
@@ -420,6 +418,7 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         .with_context(|| format!("cannot read {}", cfg_path.display()))?;
     let lock = run::lock(&dir)?;
     let mut run_file = RunFile::from_toml(&text, &cfg_path.display().to_string())?;
+    args.check_resume(&run_file, &cfg_path)?;
     if let Some(steps) = args.steps {
         run_file.run.steps = steps;
     }
@@ -445,25 +444,10 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
     );
     let tracker = EnvTracker::load(&ck, r.envs, env.action_dim(), policy.obs_dim)
         .map_err(|e| anyhow::anyhow!("{}: {e}", ck_path.display()))?;
-    state.params = ck.params;
-    state.adam = ck.adam;
-    state.obs_stats = ck.obs_stats;
-    state.ret_stats = ck.ret_stats;
-    state.ret_acc = ck.ret_acc;
-    let rng = ck.u64s.get("rng.learner").filter(|v| v.len() == 4);
-    let rng = rng.with_context(|| format!("{}: no rng.learner state", ck_path.display()))?;
-    state.rng = Rng::from_state([rng[0], rng[1], rng[2], rng[3]]);
-    state.step = ck.meta.step;
-    state.iteration = ck.meta.iteration;
-    match ck.u64s.get(LR_KEY).map(Vec::as_slice) {
-        Some([bits]) => state.lr = f64::from_bits(*bits),
-        // Checkpoints from before the adaptive schedule: the others derive their lr.
-        None if run_file.ppo.schedule() != LrSchedule::Adaptive => {}
-        _ => anyhow::bail!(
-            "{}: no valid {LR_KEY} state for the adaptive schedule",
-            ck_path.display()
-        ),
-    }
+    let adaptive = run_file.ppo.schedule() == LrSchedule::Adaptive;
+    state
+        .restore(ck, adaptive)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", ck_path.display()))?;
     let start = PipelineFile::read(&dir).map_or(1, |p| p.start + 1);
     eprintln!(
         "resuming {} from {} (iteration {}, step {})",
@@ -523,9 +507,6 @@ fn round_to(x: f64, per_unit: f64) -> f64 {
     (x * per_unit).round() / per_unit
 }
 
-/// The checkpoint entry of the adaptive schedule's lr in force, as the bits of an f64.
-const LR_KEY: &str = "lr.adaptive";
-
 fn ckpt_name(iteration: u64) -> String {
     format!("ckpt-{iteration:06}.safetensors")
 }
@@ -534,29 +515,17 @@ fn ckpt_name(iteration: u64) -> String {
 fn save(s: &Setup) -> anyhow::Result<PathBuf> {
     let path = s.dir.join("checkpoints").join(ckpt_name(s.state.iteration));
     let run = &s.run_file.run;
-    let st = &s.state;
-    let mut ck = Checkpoint {
-        meta: Meta {
-            env: run.env.clone(),
-            policy: run.policy.clone(),
-            k: run.feature_dim,
-            head: run.head.clone(),
-            step: st.step,
-            iteration: st.iteration,
-            version: ganglion_common::VERSION.into(),
-            config: s.config_text.clone(),
-        },
-        params: st.params.clone(),
-        obs_stats: st.obs_stats.clone(),
-        ret_stats: st.ret_stats.clone(),
-        ret_acc: st.ret_acc.clone(),
-        adam: st.adam.clone(),
-        u64s: BTreeMap::from([
-            ("rng.learner".to_string(), st.rng.state().to_vec()),
-            (LR_KEY.to_string(), vec![st.lr.to_bits()]),
-        ]),
-        f32s: BTreeMap::new(),
+    let meta = Meta {
+        env: run.env.clone(),
+        policy: run.policy.clone(),
+        k: run.feature_dim,
+        head: run.head.clone(),
+        step: s.state.step,
+        iteration: s.state.iteration,
+        version: ganglion_common::VERSION.into(),
+        config: s.config_text.clone(),
     };
+    let mut ck = s.state.to_checkpoint(meta);
     s.tracker.save(&mut ck);
     checkpoint::save(&path, &ck, &s.policy.layout)?;
     Ok(path)

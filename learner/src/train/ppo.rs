@@ -12,6 +12,7 @@
 //! 6. only then fold the batch's raw observations (statistics shared by the nodes of a type)
 //!    and returns into the running statistics.
 
+use ganglion_common::checkpoint::{Checkpoint, Meta};
 use ganglion_common::env::ObsLayout;
 use ganglion_common::nn::{Adam, Float, clip_scale, grad_norm};
 use ganglion_common::norm::{Normaliser, RunningStats};
@@ -20,6 +21,7 @@ use ganglion_common::rng::{Rng, derive_seed};
 use ganglion_common::run::ppo::PpoConfig;
 use ganglion_rollout::Rollout;
 use ganglion_rollout::{STREAM_INIT, STREAM_LEARNER};
+use std::collections::BTreeMap;
 
 /// Everything that evolves during training, and so goes into a checkpoint.
 #[derive(Clone, Debug)]
@@ -68,6 +70,51 @@ impl LearnerState {
             iteration: 0,
             lr: cfg.lr,
         }
+    }
+}
+
+/// The checkpoint entries of the learner's own stream and of the adaptive schedule's lr in
+/// force (an f64's bits).
+const RNG_KEY: &str = "rng.learner";
+const LR_KEY: &str = "lr.adaptive";
+
+impl LearnerState {
+    /// The checkpoint of this state (the env cursors are the tracker's, added by the caller).
+    pub fn to_checkpoint(&self, meta: Meta) -> Checkpoint {
+        Checkpoint {
+            meta,
+            params: self.params.clone(),
+            obs_stats: self.obs_stats.clone(),
+            ret_stats: self.ret_stats.clone(),
+            ret_acc: self.ret_acc.clone(),
+            adam: self.adam.clone(),
+            u64s: BTreeMap::from([
+                (RNG_KEY.to_string(), self.rng.state().to_vec()),
+                (LR_KEY.to_string(), vec![self.lr.to_bits()]),
+            ]),
+            f32s: BTreeMap::new(),
+        }
+    }
+
+    /// Takes everything [`LearnerState::to_checkpoint`] wrote back from `ck`. A checkpoint from
+    /// before the adaptive schedule has no lr, which only an `adaptive` run needs.
+    pub fn restore(&mut self, ck: Checkpoint, adaptive: bool) -> Result<(), String> {
+        let rng = ck.u64s.get(RNG_KEY).filter(|v| v.len() == 4);
+        let rng = rng.ok_or_else(|| format!("no {RNG_KEY} state"))?;
+        self.rng = Rng::from_state([rng[0], rng[1], rng[2], rng[3]]);
+        match ck.u64s.get(LR_KEY).map(Vec::as_slice) {
+            Some([bits]) => self.lr = f64::from_bits(*bits),
+            None if !adaptive => {}
+            _ => return Err(format!("no valid {LR_KEY} state for the adaptive schedule")),
+        }
+        self.params = ck.params;
+        self.adam = ck.adam;
+        self.obs_stats = ck.obs_stats;
+        self.ret_stats = ck.ret_stats;
+        self.ret_acc = ck.ret_acc;
+        self.step = ck.meta.step;
+        self.iteration = ck.meta.iteration;
+        Ok(())
     }
 }
 

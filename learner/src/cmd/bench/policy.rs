@@ -61,8 +61,7 @@ pub fn policy(as_json: bool) -> anyhow::Result<()> {
                 head: HeadKind::Linear,
                 sharing: HeadSharing::PerJoint,
             };
-            let pol = Policy::new(spec, env.graph(), env.layout(), env.action_dim())
-                .map_err(anyhow::Error::msg)?;
+            let pol = Policy::for_env(spec, &*env).map_err(anyhow::Error::msg)?;
             let mut state = LearnerState::new(&pol, env.layout(), &cfg, n_envs, 1);
             let norm = cfg.normaliser(&state.obs_stats);
             let mut group = EnvGroup::new(kind, 1, 0, n_envs);

@@ -52,8 +52,7 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
             head: HeadKind::Linear,
             sharing: HeadSharing::PerJoint,
         };
-        let policy =
-            Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+        let policy = Policy::for_env(spec, &*env).expect("policy");
         let mut rng = Rng::new(31);
         let theta: Vec<f64> = policy
             .layout
@@ -122,7 +121,7 @@ fn nan_guard_skips_updates_and_leaves_weights_untouched() {
         head: HeadKind::Linear,
         sharing: HeadSharing::PerJoint,
     };
-    let policy = Policy::new(spec, env.graph(), env.layout(), env.action_dim()).expect("policy");
+    let policy = Policy::for_env(spec, &*env).expect("policy");
     let cfg = PpoConfig {
         steps_per_iter: 64,
         minibatches: 4,
