@@ -88,9 +88,11 @@ fn bench_sim_smoke() {
 #[test]
 fn unknown_env_is_a_one_line_error() {
     let out = learner(&["describe", "--env", "hopper"]);
-    assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
     assert!(err.contains("unknown env 'hopper'"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
 }
 
 #[test]

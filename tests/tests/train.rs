@@ -281,14 +281,39 @@ fn describe_counts_parameters_by_component() {
     ]);
     let j = last_json(&out);
     let p = &j["params"];
-    let sum: u64 = ["encoder", "propagation", "heads", "log_std"]
-        .iter()
-        .map(|k| p[*k].as_u64().expect("count"))
-        .sum();
-    assert_eq!(p["policy_total"].as_u64(), Some(sum));
+    let n = |key: &str| {
+        p[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("no count {key}: {p}"))
+    };
+    // Each component counted by hand from the architecture (docs/policy.md), k = 64, on the
+    // centipede's two node types (root 17 wide, joint 8), 145 observations and 16 actions.
+    let (k, root, joint, obs, act) = (64u64, 17u64, 8u64, 145u64, 16u64);
+    let linear = |i: u64, o: u64| i * o + o;
     assert_eq!(
-        p["total"].as_u64(),
-        Some(sum + p["value"].as_u64().expect("value"))
+        (
+            j["type_widths"]["root"].as_u64(),
+            j["type_widths"]["joint"].as_u64()
+        ),
+        (Some(root), Some(joint))
+    );
+    // One tanh layer per type.
+    assert_eq!(n("encoder"), linear(root, k) + linear(joint, k));
+    // Per type: the message MLP k→k→k and the GRU (input and hidden weights of 3 gates, 3k biases).
+    assert_eq!(
+        n("propagation"),
+        2 * (2 * linear(k, k) + 2 * k * 3 * k + 3 * k)
+    );
+    // The shared head k→64→64→1.
+    assert_eq!(n("heads"), linear(k, 64) + linear(64, 64) + linear(64, 1));
+    assert_eq!(n("log_std"), act);
+    // The value net on the flat observation, 64→64→1.
+    assert_eq!(n("value"), linear(obs, 64) + linear(64, 64) + linear(64, 1));
+    let sum = n("encoder") + n("propagation") + n("heads") + n("log_std");
+    assert_eq!((n("policy_total"), n("total")), (sum, sum + n("value")));
+    assert_eq!(
+        sum, 76_305,
+        "the count the committed centipede sweep reports"
     );
 }
 
