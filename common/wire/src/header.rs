@@ -298,3 +298,93 @@ impl RolloutHeader {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TAG: u64 = 0xABCD;
+    const SHAPE: RolloutShape = RolloutShape {
+        n_envs: 2,
+        n_steps: 3,
+        obs_dim: 4,
+        n_act: 2,
+    };
+
+    /// A valid header and payload of actor 1 (envs 2 and 3), version 7.
+    fn valid() -> (RolloutHeader, Vec<f32>) {
+        (
+            RolloutHeader::new(TAG, 1, (0, 0), 7, 2, SHAPE),
+            vec![0.5; SHAPE.len()],
+        )
+    }
+
+    #[test]
+    fn a_rollout_header_is_checked_field_by_field_in_order() {
+        type Case = (
+            &'static str,
+            fn(&mut RolloutHeader, &mut Vec<f32>),
+            Option<Reject>,
+        );
+        let shape = |first: u64, n_envs: u64| (first, n_envs, 3, 4, 2, SHAPE.len() as u64);
+        let cases: [Case; 10] = [
+            ("valid", |_, _| {}, None),
+            ("magic", |h, _| h.magic = 1, Some(Reject::Magic(1))),
+            (
+                "layout",
+                |h, _| h.layout_version = 99,
+                Some(Reject::Layout(99)),
+            ),
+            ("run", |h, _| h.run_tag = 5, Some(Reject::Run(5))),
+            (
+                "first env",
+                |h, _| h.first_env = 0,
+                Some(Reject::Shape {
+                    got: shape(0, 2),
+                    expected: shape(2, 2),
+                }),
+            ),
+            (
+                "envs",
+                |h, _| h.n_envs = 3,
+                Some(Reject::Shape {
+                    got: shape(2, 3),
+                    expected: shape(2, 2),
+                }),
+            ),
+            (
+                "length",
+                |_, p| p.truncate(5),
+                Some(Reject::Length {
+                    got: 5,
+                    header: SHAPE.len() as u64,
+                }),
+            ),
+            ("NaN", |_, p| p[3] = f32::NAN, Some(Reject::NonFinite(3))),
+            (
+                "infinity",
+                |_, p| p[9] = f32::INFINITY,
+                Some(Reject::NonFinite(9)),
+            ),
+            (
+                "version",
+                |h, _| h.version = 6,
+                Some(Reject::Version {
+                    got: 6,
+                    expected: 7,
+                }),
+            ),
+        ];
+        for (what, spoil, want) in cases {
+            let (mut h, mut payload) = valid();
+            spoil(&mut h, &mut payload);
+            let got = h.check(TAG, 7, 2, SHAPE, &payload).err();
+            assert_eq!(got, want, "{what}");
+        }
+        // A malformed header is told before a bad payload: the magic comes first.
+        let (mut h, mut payload) = valid();
+        h.magic = 2;
+        payload[0] = f32::NAN;
+        assert_eq!(h.check(TAG, 7, 2, SHAPE, &payload), Err(Reject::Magic(2)));
+    }
+}

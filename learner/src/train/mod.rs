@@ -3,6 +3,7 @@
 
 pub mod args;
 pub mod endpoints;
+pub mod ledger;
 pub mod pipeline;
 pub mod ppo;
 pub mod progress;

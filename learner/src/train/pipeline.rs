@@ -4,13 +4,14 @@
 //! Every received sample is checked ([`RolloutHeader::check`] plus the slot's bookkeeping); a
 //! sample that fails is dropped, counted and logged, and never enters a batch.
 
+use crate::train::ledger::{Ledger, Refused};
 use crate::train::supervisor::{self, Event, Launch, Supervisor};
 use crate::train::watch::{SlotView, Watch};
 use ganglion_common::norm::Normaliser;
 use ganglion_common::signals;
 use ganglion_rollout::episode::EnvTracker;
 use ganglion_rollout::{Rollout, RolloutShape};
-use ganglion_wire::{self as wire, LearnerLink, Reject, RolloutHeader, WeightsHeader};
+use ganglion_wire::{self as wire, LearnerLink, RolloutHeader, WeightsHeader};
 use std::ops::Range;
 use std::path::PathBuf;
 
@@ -49,40 +50,12 @@ pub struct Pipeline {
     link: LearnerLink,
 }
 
-/// Per-slot bookkeeping and the actor processes.
+/// The slots' ledger and the actor processes.
 struct Book {
     supervisor: Supervisor,
-    tag: u64,
-    slots: usize,
-    envs_per_actor: usize,
-    /// Incarnation the learner expects per slot, and the one whose envs its cursors follow.
-    current: Vec<u32>,
-    used: Vec<u32>,
-    /// Rollouts of `used` the cursors went through.
-    taken: Vec<u32>,
-    live: Vec<bool>,
+    ledger: Ledger,
     dropped: u64,
     respawns: u64,
-}
-
-/// A dropped rollout: why, and whether its actor must restart (its envs moved on without the
-/// learner).
-struct Refused {
-    why: Reject,
-    restart: bool,
-}
-
-impl Refused {
-    fn drop(why: Reject) -> Self {
-        Refused {
-            why,
-            restart: false,
-        }
-    }
-
-    fn restart(why: Reject) -> Self {
-        Refused { why, restart: true }
-    }
 }
 
 impl Pipeline {
@@ -116,14 +89,7 @@ impl Pipeline {
         Ok(Pipeline {
             book: Book {
                 supervisor,
-                tag: link.tag(),
-                slots: a.slots,
-                envs_per_actor: a.envs_per_actor,
-                current: vec![a.first_incarnation; a.slots],
-                // The learner's cursors describe the envs of each slot's first incarnation.
-                used: vec![a.first_incarnation; a.slots],
-                taken: vec![0; a.slots],
-                live: vec![false; a.slots],
+                ledger: Ledger::new(link.tag(), a.slots, a.envs_per_actor, a.first_incarnation),
                 dropped: 0,
                 respawns: 0,
             },
@@ -134,7 +100,7 @@ impl Pipeline {
 
     /// Live actors, for the progress bar.
     pub fn live(&self) -> usize {
-        self.book.live.iter().filter(|x| **x).count()
+        self.book.ledger.live.iter().filter(|x| **x).count()
     }
 
     /// Samples dropped so far.
@@ -163,8 +129,8 @@ impl Pipeline {
             .map_err(anyhow::Error::from)?;
         let mut round = Round {
             version,
-            shape: shape.with_envs(book.envs_per_actor),
-            got: vec![false; book.slots],
+            shape: shape.with_envs(book.ledger.envs_per_actor),
+            got: vec![false; book.ledger.slots],
             batch: Batch {
                 rollout: Rollout::zeros(shape),
                 restarted: Vec::new(),
@@ -174,7 +140,8 @@ impl Pipeline {
         let mut republished = waited;
         while round.got.iter().any(|g| !g) {
             if waited.elapsed() > std::time::Duration::from_secs(10) {
-                let missing: Vec<usize> = (0..book.slots).filter(|k| !round.got[*k]).collect();
+                let missing: Vec<usize> =
+                    (0..book.ledger.slots).filter(|k| !round.got[*k]).collect();
                 log(&format!(
                     "still waiting for the rollouts of version {version} from actors {missing:?}"
                 ));
@@ -230,7 +197,10 @@ impl Book {
         log: &mut dyn FnMut(&str),
     ) {
         let version = round.version;
-        match self.accept(h, version, round.shape, payload, &round.got, tracker) {
+        match self
+            .ledger
+            .accept(h, version, round.shape, payload, &round.got, tracker)
+        {
             Ok(slot) => {
                 if round.got[slot] {
                     log(&format!(
@@ -238,13 +208,13 @@ impl Book {
                         h.incarnation
                     ));
                 }
-                let first = slot * self.envs_per_actor;
+                let first = slot * self.ledger.envs_per_actor;
                 let batch = &mut round.batch;
                 batch.rollout.place(first, round.shape, payload);
-                let envs = first..first + self.envs_per_actor;
+                let envs = first..first + self.ledger.envs_per_actor;
                 // A rollout of a newer incarnation may replace one already placed.
                 batch.restarted.retain(|(r, _)| *r != envs);
-                if h.seq == 0 && self.used[slot] != h.incarnation {
+                if h.seq == 0 && self.ledger.used[slot] != h.incarnation {
                     // Another actor took the slot: its envs started as `env_start` says.
                     let restart = match wire::env_start(h.incarnation, false) {
                         wire::EnvStart::Fresh(r) => r,
@@ -252,7 +222,7 @@ impl Book {
                     };
                     batch.restarted.push((envs, restart));
                 }
-                self.follow(slot, h.incarnation);
+                self.ledger.follow(slot, h.incarnation);
                 round.got[slot] = true;
             }
             Err(Refused { why, restart }) => {
@@ -271,86 +241,6 @@ impl Book {
         }
     }
 
-    /// The slot of a valid rollout of `version`, or why it is dropped.
-    ///
-    /// The learner's cursors follow one incarnation per slot (`used`) through an unbroken run
-    /// of its rollouts (`taken` of them so far; the header's `seq` numbers them). When that run
-    /// breaks (a rollout went missing, the next one is refused, or one does not start where the
-    /// last ended), the actor's envs are ahead of the cursors: it is refused with `restart`,
-    /// and a fresh actor takes the slot. A new incarnation's first rollout replaces one of an
-    /// older incarnation already placed for this version.
-    fn accept(
-        &mut self,
-        h: &RolloutHeader,
-        version: u64,
-        shape: RolloutShape,
-        payload: &[f32],
-        got: &[bool],
-        tracker: &EnvTracker,
-    ) -> Result<usize, Refused> {
-        let slot = h.actor as usize;
-        if slot >= self.slots {
-            return Err(Refused::drop(Reject::Actor(h.actor)));
-        }
-        let first = slot * self.envs_per_actor;
-        // A malformed sample (magic, layout, run, shape, length) says nothing about any actor.
-        let checked = h.check(self.tag, version, first, shape, payload);
-        if let Err(why) = &checked
-            && !matches!(why, Reject::NonFinite(_) | Reject::Version { .. })
-        {
-            return Err(Refused::drop(why.clone()));
-        }
-        if h.incarnation < self.current[slot] {
-            return Err(Refused::drop(Reject::Incarnation {
-                got: h.incarnation,
-                current: self.current[slot],
-            }));
-        }
-        let follows = h.incarnation == self.used[slot];
-        let expected = if follows { self.taken[slot] } else { 0 };
-        // A well-formed rollout numbered as the next one of the slot's actor: refusing it leaves
-        // that actor's envs ahead of the cursors, since it never sends it again.
-        if let Err(why) = checked {
-            return Err(if h.seq == expected {
-                Refused::restart(why)
-            } else {
-                Refused::drop(why)
-            });
-        }
-        if h.seq != expected {
-            let gap = Reject::Gap {
-                got: h.seq,
-                expected,
-            };
-            // Below: an old or foreign sample. Above: rollouts of this actor went missing.
-            return Err(if h.seq < expected {
-                Refused::drop(gap)
-            } else {
-                Refused::restart(gap)
-            });
-        }
-        if follows && got[slot] {
-            return Err(Refused::drop(Reject::Duplicate(version)));
-        }
-        if follows && let Some(env) = tracker.discontinuity(first, shape, payload) {
-            return Err(Refused::restart(Reject::Discontinuity(env)));
-        }
-        // A newer incarnation than we spawned: an actor started by hand took the slot.
-        self.current[slot] = h.incarnation;
-        self.live[slot] = true;
-        Ok(slot)
-    }
-
-    /// The cursors of `slot` now follow `incarnation`, through one more of its rollouts.
-    fn follow(&mut self, slot: usize, incarnation: u32) {
-        if self.used[slot] == incarnation {
-            self.taken[slot] += 1;
-        } else {
-            self.used[slot] = incarnation;
-            self.taken[slot] = 1;
-        }
-    }
-
     /// Remote actors: liveness from their beats, and lost rollouts asked for again.
     fn watch(
         &mut self,
@@ -360,13 +250,13 @@ impl Book {
         log: &mut dyn FnMut(&str),
     ) -> anyhow::Result<()> {
         for (k, live) in w.look(link, log)?.live {
-            self.live[k] = live;
+            self.ledger.live[k] = live;
         }
-        let views: Vec<SlotView> = (0..self.slots)
+        let views: Vec<SlotView> = (0..self.ledger.slots)
             .map(|k| SlotView {
                 got: round.got[k],
-                used: self.used[k],
-                taken: self.taken[k],
+                used: self.ledger.used[k],
+                taken: self.ledger.taken[k],
             })
             .collect();
         for k in w.chase(link, round.version, &views, log) {
@@ -383,17 +273,17 @@ impl Book {
                     incarnation,
                     pid,
                 } => {
-                    if incarnation > self.current[slot] {
+                    if incarnation > self.ledger.current[slot] {
                         self.respawns += 1;
                         log(&format!(
                             "respawned actor {slot} as incarnation {incarnation} (pid {pid})"
                         ));
                     }
-                    self.current[slot] = incarnation;
-                    self.live[slot] = true;
+                    self.ledger.current[slot] = incarnation;
+                    self.ledger.live[slot] = true;
                 }
                 Event::Died { slot, status } => {
-                    self.live[slot] = false;
+                    self.ledger.live[slot] = false;
                     log(&format!("actor {slot} died ({status})"));
                 }
                 Event::Failed(why) => anyhow::bail!(why),
