@@ -168,16 +168,17 @@ mod tests {
         // (what, ledger state: slot 1's (used, taken, current), header (actor, incarnation,
         //  seq), version, payload, already got slot 1 this round, expected outcome)
         type Want = Result<usize, Refused>;
-        let refuse = |why, restart| Err(Refused { why, restart });
-        let cases: Vec<(
-            &str,
+        type Case<'a> = (
+            &'a str,
             (u32, u32, u32),
             (u32, u32, u32),
             u64,
-            &[f32],
+            &'a [f32],
             bool,
             Want,
-        )> = vec![
+        );
+        let refuse = |why, restart| Err(Refused { why, restart });
+        let cases: Vec<Case> = vec![
             (
                 "the first rollout",
                 (0, 0, 0),

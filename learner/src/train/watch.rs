@@ -259,7 +259,8 @@ mod tests {
             ago_s,
         };
         // (what, sent, first beaten ago, silent, the view, chased)
-        let cases: [(&str, u32, Duration, bool, SlotView, Vec<Chase>); 7] = [
+        type Case = (&'static str, u32, Duration, bool, SlotView, Vec<Chase>);
+        let cases: [Case; 7] = [
             (
                 "sent the next one long ago",
                 5,
