@@ -151,24 +151,36 @@ pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
         "| task | claim | linear, symmetric (primary) | linear, one-sided | adaptive, symmetric (primary) | adaptive, one-sided | |\n|---|---|---|---|---|---|---|\n",
     );
     for pair in dirs.chunks(2) {
+        // A sweep not yet started (no runs) judges nothing: its columns say so.
         let judged = pair
             .iter()
             .map(|d| {
+                if finished(d)?.is_empty() {
+                    return Ok(None);
+                }
                 let (sweep, rows) = load(d)?;
                 let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
                 let by = by_cell(rows.iter().map(|row| &row.r));
                 let verdicts = super::claims::verdicts(&by, Task::of(&env));
-                Ok((env, verdicts))
+                Ok(Some((env, verdicts)))
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let (env, linear) = &judged[0];
-        let (env2, adaptive) = &judged[1];
-        anyhow::ensure!(
-            env == env2,
-            "--cross {},{}: a pair must be of one task ({env} and {env2})",
-            pair[0].display(),
-            pair[1].display()
-        );
+        let (Some((env, linear)), adaptive) = (&judged[0], &judged[1]) else {
+            anyhow::bail!("--cross {}: no finished runs", pair[0].display());
+        };
+        let none = Vec::new();
+        let adaptive = match adaptive {
+            Some((env2, v)) => {
+                anyhow::ensure!(
+                    env == env2,
+                    "--cross {},{}: a pair must be of one task ({env} and {env2})",
+                    pair[0].display(),
+                    pair[1].display()
+                );
+                v
+            }
+            None => &none,
+        };
         let names: Vec<&String> = {
             let mut v: Vec<&String> = Vec::new();
             for (n, _, _) in linear {
@@ -183,13 +195,16 @@ pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
                 .into_iter()
                 .flat_map(|vs| {
                     super::stats::Rule::ALL.into_iter().map(move |rule| {
-                        vs.iter()
-                            .find(|(n, r, _)| n == name && *r == rule)
-                            .map_or("—".to_string(), |(_, _, v)| v.short().to_string())
+                        vs.iter().find(|(n, r, _)| n == name && *r == rule).map_or(
+                            if vs.is_empty() { "not started" } else { "—" }.to_string(),
+                            |(_, _, v)| v.short().to_string(),
+                        )
                     })
                 })
                 .collect();
-            let robust = words.iter().all(|w| w == &words[0] && w != "—");
+            let robust = words.iter().all(|w| {
+                w == &words[0] && !["—", "not started", "not tested"].contains(&w.as_str())
+            });
             let claim = name.replace(" | ", ", ");
             let _ = writeln!(
                 md,
