@@ -86,11 +86,18 @@ pub fn header() -> String {
 pub struct MetricsWriter {
     path: PathBuf,
     csv: csv::Writer<std::fs::File>,
+    /// The file's columns, when it was begun by a version that wrote fewer: each row keeps to
+    /// them (their indices into this version's columns).
+    keep: Option<Vec<usize>>,
 }
+
+/// The columns of files from before `diag/kl_batch`, which a resumed run keeps writing.
+const BEFORE_KL_BATCH: &str = "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s";
 
 impl MetricsWriter {
     /// Opens `path` for appending. A new or empty file gets the header; an existing file must
-    /// start with the same header, so a resumed run never appends rows under other columns.
+    /// start with this version's header or an earlier one's (whose columns its rows then keep
+    /// to), so a resumed run never appends rows under other columns.
     pub fn open(path: &Path) -> Result<Self, MetricsError> {
         let existing = match std::fs::read_to_string(path) {
             Ok(text) => text,
@@ -98,16 +105,26 @@ impl MetricsWriter {
             Err(e) => return Err(file_error(path, e)),
         };
         let want = header();
-        if let Some(first) = existing.lines().next()
-            && first != want
-        {
-            return Err(file_error(
-                path,
-                format!(
-                    "its header is not this version's ({want}); resume with the version that started the run"
-                ),
-            ));
-        }
+        let keep = match existing.lines().next() {
+            Some(first) if first == BEFORE_KL_BATCH => {
+                let cols: Vec<&str> = want.split(',').collect();
+                Some(
+                    first
+                        .split(',')
+                        .filter_map(|c| cols.iter().position(|w| w == &c))
+                        .collect(),
+                )
+            }
+            Some(first) if first != want => {
+                return Err(file_error(
+                    path,
+                    format!(
+                        "its header is not this version's ({want}); resume with the version that started the run"
+                    ),
+                ));
+            }
+            _ => None,
+        };
         let f = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -122,12 +139,34 @@ impl MetricsWriter {
         Ok(MetricsWriter {
             path: path.to_path_buf(),
             csv,
+            keep,
         })
     }
 
     pub fn write(&mut self, row: &MetricsRow) -> Result<(), MetricsError> {
-        self.csv
-            .serialize(row)
+        let written = match &self.keep {
+            None => self.csv.serialize(row),
+            Some(keep) => {
+                // The row as this version writes it, cut to the file's columns.
+                let mut w = csv::WriterBuilder::new()
+                    .has_headers(false)
+                    .from_writer(Vec::new());
+                w.serialize(row).map_err(|e| file_error(&self.path, e))?;
+                let bytes = w.into_inner().map_err(|e| file_error(&self.path, e))?;
+                let mut r = csv::ReaderBuilder::new()
+                    .has_headers(false)
+                    .from_reader(bytes.as_slice());
+                let full = r
+                    .records()
+                    .next()
+                    .transpose()
+                    .map_err(|e| file_error(&self.path, e))?
+                    .unwrap_or_default();
+                let cut: Vec<&str> = keep.iter().map(|i| full.get(*i).unwrap_or("")).collect();
+                self.csv.write_record(cut)
+            }
+        };
+        written
             .and_then(|_| Ok(self.csv.flush()?))
             .map_err(|e| file_error(&self.path, e))
     }
@@ -253,6 +292,32 @@ mod tests {
             header(),
             "step,iteration,wall_s,steps_per_s,episodes,mean_return,mean_length,loss/policy,loss/value,loss/entropy,diag/approx_kl,diag/kl_batch,diag/clip_frac,diag/explained_var,diag/grad_norm,diag/skipped_updates,lr,perf/collect_s,perf/update_s"
         );
+    }
+
+    #[test]
+    fn a_file_from_before_the_batch_kl_is_continued_under_its_own_columns() {
+        let path = tmp("continued.csv");
+        std::fs::write(&path, format!("{BEFORE_KL_BATCH}\n")).expect("write");
+        let mut w = MetricsWriter::open(&path).expect("an older header is accepted");
+        let row = MetricsRow {
+            step: 2048,
+            iteration: 1,
+            kl_batch: Some(0.5),
+            lr: 3e-4,
+            ..MetricsRow::default()
+        };
+        w.write(&row).expect("write");
+        drop(w);
+        let rows = read(&path).expect("reads back");
+        assert_eq!(
+            (rows.len(), rows[0].iteration, rows[0].lr, rows[0].kl_batch),
+            (1, 1, 3e-4, None)
+        );
+        let text = std::fs::read_to_string(&path).expect("text");
+        assert_eq!(text.lines().next(), Some(BEFORE_KL_BATCH));
+        // Another header is still refused.
+        std::fs::write(&path, "step,iteration\n").expect("write");
+        assert!(MetricsWriter::open(&path).is_err());
     }
 
     #[test]

@@ -261,6 +261,12 @@ fn cost_claims(
         let needs = format!("individual at k={kmax}");
         return vec![
             (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
+            (
+                c3_paper,
+                Verdict::NotTested(needs.clone()),
+                String::new(),
+                fig,
+            ),
             (c4, Verdict::NotTested(needs), String::new(), fig),
         ];
     };
@@ -288,6 +294,12 @@ fn cost_claims(
         let needs = format!("mlp or nervenet at k={kmax}");
         return vec![
             (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
+            (
+                c3_paper,
+                Verdict::NotTested(needs.clone()),
+                String::new(),
+                fig,
+            ),
             (c4, Verdict::NotTested(needs), String::new(), fig),
         ];
     }

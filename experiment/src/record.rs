@@ -111,6 +111,10 @@ pub struct RunResult {
     #[serde(default)]
     pub others_share: Option<f64>,
     pub starts: u64,
+    /// Starts that died with their sweep (see `RunTime::lost_starts`): their time is in
+    /// `wall_s`, with the iterations after their last checkpoint, which were trained again.
+    #[serde(default)]
+    pub lost_starts: u64,
     /// The revision of the binary that trained it, or several joined by `+` when its starts
     /// ran different ones (`--allow-revision`); absent in results from before it was recorded.
     #[serde(default)]
@@ -205,6 +209,7 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
         others_cpu_s: Some(0.0),
         others_share: Some(0.0),
         starts: 1,
+        lost_starts: 0,
         revision: Some("abc".into()),
         untimed: None,
         train: TrainSummary {

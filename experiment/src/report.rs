@@ -151,10 +151,21 @@ pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
         "| task | claim | linear, symmetric (primary) | linear, one-sided | adaptive, symmetric (primary) | adaptive, one-sided | |\n|---|---|---|---|---|---|---|\n",
     );
     for pair in dirs.chunks(2) {
-        // A sweep not yet started (no runs) judges nothing: its columns say so.
+        // Each folder must be a sweep of its column's schedule; one with no finished run yet
+        // judges nothing, and its columns say so.
         let judged = pair
             .iter()
-            .map(|d| {
+            .zip(["linear", "adaptive"])
+            .map(|(d, want)| {
+                let sweep: Value = read_json(&d.join("sweep.json"))?.with_context(|| {
+                    format!("--cross {}: not a sweep folder (no sweep.json)", d.display())
+                })?;
+                let schedule = sweep["lr_schedule"].as_str().unwrap_or("linear");
+                anyhow::ensure!(
+                    schedule == want,
+                    "--cross {}: its runs use lr_schedule {schedule:?}, and this column is {want:?} (pairs are LINEAR,ADAPTIVE)",
+                    d.display()
+                );
                 if finished(d)?.is_empty() {
                     return Ok(None);
                 }

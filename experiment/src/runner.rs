@@ -272,6 +272,7 @@ pub fn one_run(s: &Setup, run: &Run, out: &Path) -> anyhow::Result<()> {
         others_cpu_s: time.others_cpu_s,
         others_share: time.others_share(),
         starts: time.starts,
+        lost_starts: time.lost_starts,
         revision: Some(time.revisions.join("+")),
         untimed: None,
         train: trained,

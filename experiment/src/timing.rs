@@ -76,9 +76,11 @@ pub fn busy(r: &RunResult) -> bool {
     r.others_share.is_some_and(|x| x >= BUSY_SHARE)
 }
 
-/// Whether a run's times count: not excluded by the sweep's file, and a quiet machine.
+/// Whether a run's times count: not excluded by the sweep's file, a quiet machine, and no
+/// start that died with its sweep (whose iterations after its last checkpoint were trained
+/// twice).
 pub fn quiet(r: &RunResult) -> bool {
-    r.untimed.is_none() && r.others_share.is_some_and(|x| x < BUSY_SHARE)
+    r.untimed.is_none() && r.lost_starts == 0 && r.others_share.is_some_and(|x| x < BUSY_SHARE)
 }
 
 /// Minutes per 1M steps of each run of `rs` whose times count, by `secs`.
@@ -93,12 +95,19 @@ pub fn minutes(rs: &[&RunResult], secs: fn(&RunResult) -> f64) -> Vec<f64> {
 pub fn left_out(all: &[&RunResult]) -> String {
     let listed: Vec<&&RunResult> = all.iter().filter(|r| r.untimed.is_some()).collect();
     let rest = all.iter().filter(|r| r.untimed.is_none());
+    let lost = rest.clone().filter(|r| r.lost_starts > 0).count();
+    let rest = rest.filter(|r| r.lost_starts == 0);
     let busy_n = rest.clone().filter(|r| busy(r)).count();
     let unmeasured = rest.filter(|r| r.others_share.is_none()).count();
     let mut s = format!(
         "**{busy_n} of {} runs excluded as busy, {unmeasured} more unmeasured** (from before the measurement, or without `/proc/stat`)",
         all.len()
     );
+    if lost > 0 {
+        s.push_str(&format!(
+            ", **{lost} more with a start that died with its sweep** (its iterations after the last checkpoint were trained twice)"
+        ));
+    }
     if !listed.is_empty() {
         let mut whys: Vec<&str> = Vec::new();
         for why in listed.iter().filter_map(|r| r.untimed.as_deref()) {
@@ -162,6 +171,20 @@ mod tests {
         assert!(s.contains("1 of 3 runs excluded as busy"), "{s}");
         assert!(
             s.contains("1 more listed") && s.contains("b: slow host"),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn a_run_with_a_start_lost_with_its_sweep_is_not_timed_and_the_report_says_why() {
+        let mut lost = run("a", Some(0.0));
+        lost.lost_starts = 1;
+        let runs = [lost, run("b", Some(0.0))];
+        let refs: Vec<&RunResult> = runs.iter().collect();
+        assert_eq!(minutes(&refs, |r| r.wall_s).len(), 1);
+        let s = left_out(&refs);
+        assert!(
+            s.contains("1 more with a start that died with its sweep"),
             "{s}"
         );
     }

@@ -512,9 +512,21 @@ fn usage_error(e: clap::Error) -> ! {
     ) {
         e.exit();
     }
+    // clap's message, its lines up to the usage joined into one (a missing argument's name and
+    // the possible values are on lines of their own), its tips left out.
     let text = e.render().to_string();
-    let first = text.lines().next().unwrap_or("error: bad command line");
-    eprintln!("{first} (see --help)");
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
+        .filter(|l| !l.starts_with("tip:"))
+        .collect();
+    let line = if parts.is_empty() {
+        "error: bad command line".to_string()
+    } else {
+        parts.join(" ")
+    };
+    eprintln!("{line} (see --help)");
     std::process::exit(2);
 }
 

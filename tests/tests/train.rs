@@ -437,7 +437,7 @@ fn an_adaptive_run_resumed_midway_keeps_its_lr_and_its_bits() {
     ]);
     refused(
         &out,
-        &["--lr-schedule constant: a resumed run keeps the schedule of its config.toml"],
+        &["--lr-schedule", "lr_schedule = \"adaptive\"", "leave"],
     );
 }
 

@@ -181,6 +181,13 @@ impl TrainArgs {
             self.rotate_mib.value == r.rotate_mib,
             format!("rotate_mib = {}", r.rotate_mib),
         )?;
+        let schedule = file.ppo.schedule();
+        differs(
+            "--lr-schedule",
+            self.lr_schedule.is_some(),
+            self.lr_schedule == Some(schedule),
+            format!("lr_schedule = {:?}", schedule.name()),
+        )?;
         Ok(())
     }
 

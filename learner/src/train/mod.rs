@@ -285,7 +285,7 @@ fn train_loop(
             value_loss: stats.value_loss,
             entropy: stats.entropy,
             approx_kl: stats.approx_kl,
-            kl_batch: Some(stats.kl_batch),
+            kl_batch: (s.cfg.schedule() == LrSchedule::Adaptive).then_some(stats.kl_batch),
             clip_frac: stats.clip_frac,
             explained_var: stats.explained_var,
             grad_norm: stats.grad_norm,
@@ -405,12 +405,6 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         anyhow::bail!(
             "--config {}: a resumed run keeps its own config.toml; leave --config out, or start a new run from it without --resume",
             c.display()
-        );
-    }
-    if let Some(schedule) = args.lr_schedule {
-        anyhow::bail!(
-            "--lr-schedule {}: a resumed run keeps the schedule of its config.toml; leave it out",
-            schedule.name()
         );
     }
     args.check_flags()?;

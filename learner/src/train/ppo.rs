@@ -18,6 +18,7 @@ use ganglion_common::nn::{Adam, Float, clip_scale, grad_norm};
 use ganglion_common::norm::{Normaliser, RunningStats};
 use ganglion_common::policy::{Forward, Policy, entropy, log_prob, log_prob_backward};
 use ganglion_common::rng::{Rng, derive_seed};
+use ganglion_common::run::ppo::LrSchedule;
 use ganglion_common::run::ppo::PpoConfig;
 use ganglion_rollout::Rollout;
 use ganglion_rollout::{STREAM_INIT, STREAM_LEARNER};
@@ -127,6 +128,8 @@ pub struct UpdateStats {
     pub approx_kl: f64,
     /// The analytic KL(old ‖ new) of the diagonal Gaussians, averaged over the whole batch
     /// after the last epoch (NerveNet's `gauss_KL`): what the `adaptive` schedule reads.
+    /// Computed under that schedule alone (it costs two forward passes over the batch); NaN
+    /// otherwise, and when every minibatch was skipped.
     pub kl_batch: f64,
     pub clip_frac: f64,
     pub explained_var: f64,
@@ -464,9 +467,12 @@ pub fn update(
         b_returns[span].copy_from_slice(&ret);
     }
 
-    // The policy before the update, for the batch KL.
-    let old_mu = policy.mean(&state.params, &b_obs, batch);
-    let old_log_std = policy.log_std(&state.params).to_vec();
+    // The policy before the update, for the batch KL the adaptive schedule reads.
+    let adaptive = cfg.schedule() == LrSchedule::Adaptive;
+    let old = adaptive.then(|| {
+        let mu = batch_mean(policy, &state.params, &b_obs, batch, cfg.threads);
+        (mu, policy.log_std(&state.params).to_vec())
+    });
 
     // 5. Epochs of minibatch updates.
     let mb_len = batch.div_ceil(cfg.minibatches);
@@ -519,12 +525,15 @@ pub fn update(
         stats.grad_norm /= k;
     }
     stats.explained_var = explained_variance(&b_values, &b_returns);
-    let new_mu = policy.mean(&state.params, &b_obs, batch);
-    stats.kl_batch = gauss_kl(
-        (&old_mu, &old_log_std),
-        (&new_mu, policy.log_std(&state.params)),
-        a,
-    );
+    // NaN when nothing was learnt (every minibatch skipped), so the lr stays as it is.
+    stats.kl_batch = match &old {
+        Some((old_mu, old_log_std)) if n_updates > 0 => {
+            let new_mu = batch_mean(policy, &state.params, &b_obs, batch, cfg.threads);
+            let new = (new_mu.as_slice(), policy.log_std(&state.params));
+            gauss_kl((old_mu, old_log_std), new, a)
+        }
+        _ => f64::NAN,
+    };
 
     // 6. Fold the batch into the running statistics, in global env order.
     state
@@ -547,6 +556,25 @@ pub fn update(
     state.step += batch as u64;
     state.iteration += 1;
     stats
+}
+
+/// The action means of `rows` normalised observations, on `threads` pool threads. A row's
+/// mean does not depend on the rows beside it (inference runs in fixed chunks), so the bits
+/// are those of one `Policy::mean` over all rows.
+fn batch_mean(
+    policy: &Policy,
+    params: &[f32],
+    obs: &[f32],
+    rows: usize,
+    threads: usize,
+) -> Vec<f32> {
+    use rayon::prelude::*;
+    let d = policy.obs_dim;
+    let per = rows.div_ceil(threads.max(1)).max(1);
+    obs.par_chunks(per * d)
+        .map(|part| policy.mean(params, part, part.len() / d))
+        .collect::<Vec<Vec<f32>>>()
+        .concat()
 }
 
 /// The mean over rows of KL(old ‖ new) between diagonal Gaussians with state-independent

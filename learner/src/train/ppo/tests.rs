@@ -165,3 +165,53 @@ fn batch_kl_is_the_closed_form_of_two_gaussians() {
     let back = gauss_kl((&[1.0], &[two]), (&[0.0], &[0.0]), 1);
     assert!((back - (-(2f64.ln()) + 2.5 - 0.5)).abs() < 1e-6, "{back}");
 }
+
+#[test]
+fn an_update_that_learnt_nothing_leaves_the_adaptive_lr_alone() {
+    use ganglion_common::run::ppo::{LrSchedule, adapt_lr};
+    let kind = EnvKind::Pr2;
+    let env = kind.make();
+    let spec = PolicySpec {
+        kind: PolicyKind::Mlp,
+        k: 4,
+        head: HeadKind::Linear,
+        sharing: HeadSharing::PerJoint,
+    };
+    let policy = Policy::for_env(spec, &*env).expect("policy");
+    let adaptive = PpoConfig {
+        steps_per_iter: 64,
+        minibatches: 4,
+        epochs: 2,
+        lr_schedule: Some(LrSchedule::Adaptive),
+        ..PpoConfig::default()
+    };
+    for (cfg, poisoned, kl_is_nan) in [
+        (adaptive.clone(), false, false),
+        (adaptive.clone(), true, true),
+        // The other schedules do not pay for the batch KL.
+        (
+            PpoConfig {
+                lr_schedule: Some(LrSchedule::Linear),
+                ..adaptive.clone()
+            },
+            false,
+            true,
+        ),
+    ] {
+        let mut state = LearnerState::new(&policy, env.layout(), &cfg, 2, 1);
+        let norm = state.obs_stats.normaliser(10.0, 0.0);
+        let mut group = ganglion_rollout::EnvGroup::new(kind, 1, 0, 2);
+        let mut rollout = group.collect(&policy, &state.params, &norm, 1, 32);
+        if poisoned {
+            rollout.section_mut(Section::Rewards).fill(f32::NAN);
+        }
+        let stats = update(&policy, &cfg, &mut state, &rollout, &norm, 3e-4);
+        assert_eq!(stats.kl_batch.is_nan(), kl_is_nan, "{stats:?}");
+        if poisoned {
+            assert_eq!(stats.skipped, cfg.epochs * cfg.minibatches);
+            assert_eq!(adapt_lr(3e-4, stats.kl_batch, cfg.target_kl), 3e-4);
+        } else if !kl_is_nan {
+            assert!(stats.kl_batch > 0.0, "{stats:?}");
+        }
+    }
+}
