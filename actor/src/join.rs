@@ -8,10 +8,9 @@
 //! this host would start another.
 
 use crate::{Actor, Exit, Restore};
-use ganglion_common::run::RunSection;
+use ganglion_common::run::RunFile;
 use ganglion_common::signals;
 use ganglion_wire::{self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side};
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
@@ -29,11 +28,11 @@ pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
         return Ok(Exit::Done);
     };
     let label = format!("config.toml of the learner at {at}");
-    let run = RunSection::parse(&join.config, Path::new(&label))?;
+    let run = RunFile::from_toml(&join.config, &label)?.run;
     let mut incarnation = *join.incarnations.get(slot as usize).ok_or_else(|| {
         anyhow::anyhow!("--actor-id {slot}: this run has {} actor slots", run.actors)
     })?;
-    if run.record != "none" {
+    if run.record != ganglion_common::run::RecordMode::None {
         eprintln!(
             "ganglion-actor {slot}: the run records episodes, but this actor has no run folder: it records nothing"
         );

@@ -16,7 +16,7 @@ use clap::Parser;
 use ganglion_common::checkpoint;
 use ganglion_common::env::EnvSpec;
 use ganglion_common::policy::Policy;
-use ganglion_common::run::{PipelineFile, RunSection};
+use ganglion_common::run::{PipelineFile, RunFile, RunSection};
 use ganglion_common::signals;
 use ganglion_rollout::episode::{EnvCursor, EnvTracker};
 use ganglion_rollout::{EnvGroup, RolloutMut};
@@ -98,7 +98,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
 
 /// An actor of a learner on this host: the run folder says everything.
 fn local(dir: &Path, slot: u32, incarnation: Option<u32>) -> anyhow::Result<Exit> {
-    let run = RunSection::read(dir)?;
+    let run = RunFile::read(dir)?.run;
     let pipe = PipelineFile::read(dir)?;
     let incarnation = incarnation.unwrap_or_else(clock_incarnation);
     let resume = pipe.resume_from.as_deref().map(Restore::Checkpoint);
@@ -131,7 +131,7 @@ impl Actor {
             run.actors
         );
         let kind: EnvSpec = run.env_spec().map_err(anyhow::Error::msg)?;
-        let spec = run.spec().map_err(anyhow::Error::msg)?;
+        let spec = run.spec();
         let env = kind.make();
         let policy =
             Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("config.toml: {e}"))?;

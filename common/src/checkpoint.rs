@@ -10,7 +10,6 @@ use crate::nn::{Adam, ParamLayout};
 use crate::norm::RunningStats;
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// A checkpoint that could not be written or read.
@@ -202,11 +201,7 @@ pub fn save(path: &Path, ck: &Checkpoint, layout: &ParamLayout) -> Result<(), Ch
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    let tmp = path.with_extension("safetensors.tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(&bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::run::replace_atomic(path, |tmp| std::fs::write(tmp, &bytes)).map_err(io)
 }
 
 /// Reads only the metadata (to learn which env and policy to build).

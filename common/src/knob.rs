@@ -223,6 +223,27 @@ pub mod run {
     pub const ROTATE_MIB: Range<u64> = Range::closed(1, 1 << 20);
 }
 
+/// The ranges of the offline commands' numeric flags (`eval`, `describe`, `bench`); each is
+/// wide enough for any real use and finite, so a typo is refused before any work starts.
+pub mod cmd {
+    use super::Range;
+
+    /// Evaluation episodes (`eval --episodes`).
+    pub const EPISODES: Range<usize> = Range::closed(1, 1_000_000);
+    /// Env steps per repeat (`bench sim --steps`).
+    pub const BENCH_STEPS: Range<usize> = Range::closed(1, 100_000_000);
+    /// Repeats of a measurement (`bench sim --repeats`, `bench ipc --repeats`).
+    pub const REPEATS: Range<usize> = Range::closed(1, 100_000);
+    /// Seconds per repeat, at least (`bench sim --seconds`).
+    pub const SECONDS: Range<f64> = Range::closed(0.0, 3600.0);
+    /// Physics substeps per rollout (`bench sim --substeps`).
+    pub const SUBSTEPS: Range<usize> = Range::closed(1, 1_000_000_000);
+    /// Floats in one weights broadcast (`bench ipc --floats`).
+    pub const FLOATS: Range<usize> = Range::closed(1, 1 << 28);
+    /// PPO iterations per mode (`bench train --iterations`).
+    pub const ITERATIONS: Range<usize> = Range::closed(1, 100_000);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

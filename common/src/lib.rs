@@ -11,6 +11,7 @@
 //! - [`checkpoint`]: safetensors checkpoints of the learner's whole state;
 //! - [`trained`]: a trained policy read back from its checkpoint, ready to act;
 //! - [`run`]: a run's `config.toml` (`[run]`, `[task]`, `[ppo]`), its folder and lock;
+//! - [`names`]: [`named_enum!`], the one way a word in a flag or file becomes an enum;
 //! - [`knob`]: the valid range of every numeric setting, and the error a bad value gives;
 //! - [`metrics`]: what `train` and `eval` report: `metrics.csv` rows and JSON summaries;
 //! - [`cpu`]: CPU time of a process tree and of the machine, for timed runs;
@@ -30,6 +31,7 @@ pub mod cpu;
 pub mod env;
 pub mod knob;
 pub mod metrics;
+pub mod names;
 pub mod norm;
 pub mod policy;
 pub mod run;

@@ -8,14 +8,12 @@ use crate::knob::Limit;
 use crate::norm::{Normaliser, RunningStats};
 use crate::policy::Policy;
 use crate::rng::Rng;
-use crate::run::RunSection;
-use serde::Deserialize;
+use crate::run::RunFile;
 use std::path::{Path, PathBuf};
 
 /// How observations are normalised before a policy sees them: the `norm_obs`, `obs_clip` and
 /// `obs_std_floor` knobs of a run's `[ppo]` table. The defaults here are PPO's defaults.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NormSettings {
     pub norm_obs: bool,
     pub obs_clip: Limit,
@@ -53,7 +51,7 @@ pub enum TrainedError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     /// The run config stored in the checkpoint is unreadable or names what this build lacks.
-    #[error("{path}: metadata 'config': {message}")]
+    #[error("{path}: {message}")]
     Config { path: PathBuf, message: String },
 }
 
@@ -80,11 +78,14 @@ impl TrainedPolicy {
             path: path.to_path_buf(),
             message,
         };
-        let (run, norm) = parse_config(&meta.config).map_err(bad)?;
-        let env = run.env_spec().map_err(bad)?;
-        let spec = run.spec().map_err(bad)?;
+        let file = RunFile::from_toml(&meta.config, "metadata 'config'")
+            .map_err(|e| bad(e.to_string()))?;
+        let in_config = |message: String| bad(format!("metadata 'config': {message}"));
+        let env = file.run.env_spec().map_err(in_config)?;
+        let spec = file.run.spec();
+        let norm = file.ppo.norm_settings();
         let probe = env.make();
-        let policy = Policy::for_env(spec, &*probe).map_err(bad)?;
+        let policy = Policy::for_env(spec, &*probe).map_err(in_config)?;
         let ck = checkpoint::load(path, &policy.layout, policy.obs_dim)?;
         Ok(TrainedPolicy {
             meta,
@@ -108,21 +109,4 @@ impl TrainedPolicy {
         let obs = self.norm.apply_vec(raw_obs);
         self.policy.sample(&self.params, &obs, rows, rngs).0
     }
-}
-
-/// The `[run]` table and the normaliser knobs of `[ppo]` in a stored run config; the other
-/// PPO knobs do not matter for acting and are not checked here.
-fn parse_config(text: &str) -> Result<(RunSection, NormSettings), String> {
-    #[derive(Deserialize)]
-    struct Stored {
-        run: RunSection,
-        #[serde(default)]
-        task: crate::env::TaskTable,
-        #[serde(default)]
-        ppo: NormSettings,
-    }
-    let mut s: Stored = toml::from_str(text).map_err(|e| e.message().to_string())?;
-    s.run.task = s.task;
-    s.run.validate().map_err(|e| e.to_string())?;
-    Ok((s.run, s.ppo))
 }

@@ -44,7 +44,7 @@ fn trajectory(env: &mut dyn Env, seed: u64, actions: &[Vec<f32>]) -> Vec<u32> {
 
 #[test]
 fn reset_same_seed_same_bits_whatever_ran_before() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let mut env = kind.make();
         let actions = random_actions(env.as_ref(), 5, 60);
         let first = trajectory(env.as_mut(), 11, &actions);
@@ -120,7 +120,7 @@ fn graph_and_layout_sizes() {
 
 #[test]
 fn bad_actions_are_refused_and_change_nothing() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let mut env = kind.make();
         env.reset(3);
         let n = env.action_dim();
@@ -162,7 +162,7 @@ fn bad_actions_are_refused_and_change_nothing() {
 
 #[test]
 fn observations_stay_finite_under_extreme_actions() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let mut env = kind.make();
         env.reset(0);
         let n = env.action_dim();
@@ -194,8 +194,8 @@ fn stepping_past_the_end_is_an_error() {
 /// of the real forward kinematics.
 #[test]
 fn pr2_reach_signal_is_the_descent_of_half_the_squared_distance() {
-    use ganglion_common::env::{Pr2Config, Pr2Reach};
-    let mut env = Pr2Reach::new(Pr2Config::default());
+    use ganglion_common::env::{Reach, ReachConfig};
+    let mut env = Reach::new(ReachConfig::default());
     let q = [0.3, -0.2, 0.5, -0.8, 0.4, -0.6, 0.2];
     let target = [0.55, -0.35, 0.15];
     env.reset_to(&q, target);

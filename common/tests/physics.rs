@@ -1,6 +1,6 @@
 //! Physics fidelity: the rapier multibody against analytic answers and MuJoCo's semantics.
 
-use ganglion_common::env::{Centipede, CentipedeConfig, Env, Pr2Config, Pr2Reach};
+use ganglion_common::env::{Centipede, CentipedeConfig, Env, Reach, ReachConfig};
 use ganglion_common::robot::{FrictionRule, Robot, Sim, SimInit, SimSettings};
 
 /// The settings both robots run at: 0.01 s steps, one solver iteration.
@@ -99,7 +99,7 @@ fn pr2_masses_match_mujoco_inertiafromgeom() {
 
 #[test]
 fn pr2_at_zero_action_stays_at_rest() {
-    let mut env = Pr2Reach::new(Pr2Config::default());
+    let mut env = Reach::new(ReachConfig::default());
     let q0 = [0.05, 0.2, -0.3, -0.5, 0.4, -0.2, 0.1];
     env.reset_to(&q0, [0.5, -0.5, 0.0]);
     let before = env.obs().to_vec();
@@ -121,7 +121,7 @@ fn pr2_at_zero_action_stays_at_rest() {
 fn pr2_joint_limits_hold_under_maximal_torque() {
     let robot = Robot::pr2();
     for sign in [-1.0f32, 1.0] {
-        let mut env = Pr2Reach::new(Pr2Config::default());
+        let mut env = Reach::new(ReachConfig::default());
         env.reset_to(&[0.0; 7], [0.5, -0.5, 0.0]);
         let mut worst = 0.0f64;
         for t in 0..100 {
@@ -154,7 +154,7 @@ fn pr2_joint_limits_hold_under_maximal_torque() {
 
 #[test]
 fn pr2_reward_is_minus_the_distance_computed_by_hand() {
-    let mut env = Pr2Reach::new(Pr2Config::default());
+    let mut env = Reach::new(ReachConfig::default());
     let target = [0.5f32, -0.3, 0.2];
     env.reset_to(&[0.0; 7], target);
     // At q = 0 the fingertip centre is 0.1 m beyond the wrist at (0.821, −0.6, 0).
@@ -178,7 +178,7 @@ fn pr2_reward_is_minus_the_distance_computed_by_hand() {
 
 #[test]
 fn pr2_targets_are_reachable_end_points() {
-    let mut env = Pr2Reach::new(Pr2Config::default());
+    let mut env = Reach::new(ReachConfig::default());
     for seed in 0..20 {
         env.reset(seed);
         let t = env.target();
@@ -292,7 +292,7 @@ fn centipede_limits_hold_under_bang_bang_torque() {
 
 #[test]
 fn pr2_joint_angles_follow_mujocos_right_hand_rule() {
-    let env = Pr2Reach::new(Pr2Config::default());
+    let env = Reach::new(ReachConfig::default());
     // Elbow flex about +y by −1 rad lifts the forearm: the end point (0.421 m out) rises.
     let end = env.end_at(&[0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0]);
     let r = 0.321 + 0.1;
@@ -310,7 +310,7 @@ fn pr2_joint_angles_follow_mujocos_right_hand_rule() {
 
 #[test]
 fn pr2_joint_nodes_observe_their_end_point_jacobian_column() {
-    let mut env = Pr2Reach::new(Pr2Config::default());
+    let mut env = Reach::new(ReachConfig::default());
     let q = [0.3, 0.2, -0.4, -0.9, 0.5, -0.3, 0.2];
     env.reset_to(&q, [0.5, -0.5, 0.0]);
     let base = env.end_at(&q);

@@ -55,10 +55,7 @@ pub fn pin(
         let exe = std::env::current_exe()?;
         let actor_src = ganglion_common::bins::actor_bin().map_err(anyhow::Error::msg)?;
         for (src, dst) in [(&exe, &learner), (&actor_src, &actor)] {
-            let tmp = dst.with_extension("tmp");
-            std::fs::copy(src, &tmp)
-                .and_then(|_| std::fs::rename(&tmp, dst))
-                .with_context(|| format!("cannot copy {} to {}", src.display(), dst.display()))?;
+            ganglion_common::run::copy_atomic(src, dst)?;
         }
     }
     let revision = binary_revision(&learner)?;

@@ -394,14 +394,8 @@ impl Viewer {
         self.episode.ret += f64::from(out.reward);
         self.episode.length += 1;
         self.at = Some((restart, episode, t + 1));
-        if out.done() {
-            self.episode.outcome = if out.diverged {
-                Outcome::Diverged
-            } else if out.terminated {
-                Outcome::Terminated
-            } else {
-                Outcome::Truncated
-            };
+        if let Some(outcome) = out.ending() {
+            self.episode.outcome = outcome;
             self.episode.end_ns = now;
             if let Ok(m) = serde_json::to_vec(&self.episode) {
                 self.out.episode.log(&m);

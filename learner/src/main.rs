@@ -6,10 +6,11 @@
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ganglion_common::env::{EnvKind, ObsSet};
-use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind, PolicySpec};
+use ganglion_common::knob::cmd as ranges;
+use ganglion_common::run::RecordMode;
 use ganglion_common::run::ppo as config;
 use ganglion_experiment as experiment;
+use ganglion_learner::cli::{EnvArgs, PolicyArgs, parse_name, ranged};
 use ganglion_learner::cmd::{bench, describe, episode_hash as rollout, eval, replay};
 use ganglion_learner::live;
 use ganglion_learner::train::{self, args as train_args, endpoints as net};
@@ -49,17 +50,8 @@ enum Command {
     /// k = 4) on the PR2 reach task for 1M steps, with 2 actor processes of 4 envs each.
     /// Ctrl-C checkpoints, stops the actors and exits 0; `--resume` continues from there.
     Train {
-        /// The task: pr2, centipede, or on a robot file locomotion or reach (`--task` is the
-        /// same flag).
-        #[arg(long, alias = "task", default_value = "pr2", value_parser = parse_env)]
-        env: EnvKind,
-        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
-        #[arg(long)]
-        robot: Option<PathBuf>,
-        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
-        /// nervenet. `describe --env E --obs O` shows each set's fields.
-        #[arg(long, value_parser = parse_obs)]
-        obs: Option<ObsSet>,
+        #[command(flatten)]
+        env: EnvArgs,
         #[command(flatten)]
         policy: PolicyArgs,
         /// Env steps to train for, rounded up to whole iterations [default: 1000000; with
@@ -92,8 +84,8 @@ enum Command {
         resume: bool,
         /// Which episodes every collector records to MCAP in <run>/episodes/: all, none or
         /// every=N.
-        #[arg(long, default_value = "all")]
-        record: String,
+        #[arg(long, default_value = "all", value_parser = parse_name::<RecordMode>)]
+        record: RecordMode,
         /// Recording files rotate at this size, MiB.
         #[arg(long, default_value_t = 256)]
         rotate_mib: u64,
@@ -104,7 +96,7 @@ enum Command {
         /// The learning-rate schedule, over the --config file's `lr_schedule`: linear (to 0
         /// at the end), adaptive (NerveNet's rule on the batch KL, steering to `target_kl`)
         /// or constant [default: linear].
-        #[arg(long, value_parser = parse_lr_schedule)]
+        #[arg(long, value_parser = parse_name::<config::LrSchedule>)]
         lr_schedule: Option<config::LrSchedule>,
         /// End with one JSON summary line on stdout.
         #[arg(long)]
@@ -118,7 +110,7 @@ enum Command {
         #[arg(long)]
         checkpoint: PathBuf,
         /// Episodes to run.
-        #[arg(long, default_value_t = 100)]
+        #[arg(long, default_value_t = 100, value_parser = ranged("--episodes", ranges::EPISODES))]
         episodes: usize,
         /// Seed of the evaluation episodes (distinct from every training stream).
         #[arg(long, default_value_t = 0)]
@@ -139,28 +131,11 @@ enum Command {
     /// Print a robot's joint graph, observation layout and action bounds, and with --policy
     /// the policy's exact parameter counts.
     Describe {
-        /// The task: pr2, centipede, locomotion or reach (`--task` is the same flag).
-        #[arg(long, alias = "task", value_parser = parse_env, required_unless_present = "robot")]
-        env: Option<EnvKind>,
-        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
-        #[arg(long)]
-        robot: Option<PathBuf>,
-        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
-        /// nervenet. `describe --env E --obs O` shows each set's fields.
-        #[arg(long, value_parser = parse_obs)]
-        obs: Option<ObsSet>,
-        /// Also count the parameters of this policy: mlp, nervenet or individual.
-        #[arg(long, value_parser = parse_policy)]
-        policy: Option<PolicyKind>,
-        /// Feature dimension k of the policy.
-        #[arg(long, default_value_t = 64)]
-        feature_dim: usize,
-        /// Per-joint head of `individual`: linear or mlp.
-        #[arg(long, default_value = "linear", value_parser = parse_head)]
-        head: HeadKind,
-        /// Heads of `individual`: per-joint or per-type.
-        #[arg(long, default_value = "per-joint", value_parser = parse_sharing)]
-        head_sharing: HeadSharing,
+        #[command(flatten)]
+        env: EnvArgs,
+        /// With --policy, also the policy's exact parameter counts.
+        #[command(flatten)]
+        policy: PolicyArgs,
         /// Print one JSON object on one line instead of a table.
         #[arg(long)]
         json: bool,
@@ -193,21 +168,13 @@ enum Command {
     /// The hash covers every observation and link pose of the episode, bit for bit, so two runs
     /// with the same seed print the same hash in any process.
     Rollout {
-        /// The task: pr2, centipede, locomotion or reach (`--task` is the same flag).
-        #[arg(long, alias = "task", value_parser = parse_env, required_unless_present = "robot")]
-        env: Option<EnvKind>,
-        /// An MJCF robot file for the generic tasks (the task defaults to locomotion).
-        #[arg(long)]
-        robot: Option<PathBuf>,
-        /// What the nodes observe: pr2 jacobian (default), broadcast or nervenet; centipede
-        /// nervenet. `describe --env E --obs O` shows each set's fields.
-        #[arg(long, value_parser = parse_obs)]
-        obs: Option<ObsSet>,
+        #[command(flatten)]
+        env: EnvArgs,
         /// Episode seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Actions: `zero`, or `random` (uniform in the control range, seeded by --seed).
-        #[arg(long, default_value = "random")]
+        #[arg(long, default_value = "random", value_parser = parse_name::<rollout::Actions>)]
         actions: rollout::Actions,
         /// Print one JSON object on one line.
         #[arg(long)]
@@ -221,16 +188,16 @@ enum BenchWhat {
     /// steps per second, on one thread.
     Sim {
         /// Env steps per repeat, at least.
-        #[arg(long, default_value_t = 1000)]
+        #[arg(long, default_value_t = 1000, value_parser = ranged("--steps", ranges::BENCH_STEPS))]
         steps: usize,
         /// Repeats; the median and the minimum are reported.
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = ranged("--repeats", ranges::REPEATS))]
         repeats: usize,
         /// Seconds per repeat, at least (0: just --steps, and one physics rollout).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = ranged("--seconds", ranges::SECONDS))]
         seconds: f64,
         /// Physics substeps per rollout from the initial state, random controls held for 5.
-        #[arg(long, default_value_t = 20_000)]
+        #[arg(long, default_value_t = 20_000, value_parser = ranged("--substeps", ranges::SUBSTEPS))]
         substeps: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
@@ -247,10 +214,10 @@ enum BenchWhat {
     /// actor's use (median over repeats).
     Ipc {
         /// Parameters in the broadcast.
-        #[arg(long, default_value_t = 100_000)]
+        #[arg(long, default_value_t = 100_000, value_parser = ranged("--floats", ranges::FLOATS))]
         floats: usize,
         /// Broadcasts to time.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 200, value_parser = ranged("--repeats", ranges::REPEATS))]
         repeats: usize,
         /// Through iceoryx2's Zenoh link instead, to a child process in another iceoryx2
         /// domain over TCP loopback: what remote actors see.
@@ -270,54 +237,12 @@ enum BenchWhat {
     /// with 8 envs and two actors with 4, with the CPU utilisation of each.
     Train {
         /// PPO iterations of 2048 steps to time per mode.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 20, value_parser = ranged("--iterations", ranges::ITERATIONS))]
         iterations: usize,
         /// Print one JSON object on one line.
         #[arg(long)]
         json: bool,
     },
-}
-
-/// The policy architecture, shared by train and describe.
-#[derive(clap::Args)]
-struct PolicyArgs {
-    /// Policy: individual (the paper's method), nervenet or mlp.
-    #[arg(long, default_value = "individual", value_parser = parse_policy)]
-    policy: PolicyKind,
-    /// Feature dimension k.
-    #[arg(long, default_value_t = 4)]
-    feature_dim: usize,
-    /// Per-joint head of `individual`: linear (A_u) or mlp.
-    #[arg(long, default_value = "linear", value_parser = parse_head)]
-    head: HeadKind,
-    /// Heads of `individual`: per-joint (the paper's A_u) or per-type (one per node type,
-    /// shared by its joints, so the policy can run on other robots with `eval --robot`).
-    #[arg(long, default_value = "per-joint", value_parser = parse_sharing)]
-    head_sharing: HeadSharing,
-}
-
-fn parse_env(s: &str) -> Result<EnvKind, String> {
-    s.parse()
-}
-
-fn parse_policy(s: &str) -> Result<PolicyKind, String> {
-    s.parse()
-}
-
-fn parse_head(s: &str) -> Result<HeadKind, String> {
-    s.parse()
-}
-
-fn parse_sharing(s: &str) -> Result<HeadSharing, String> {
-    s.parse()
-}
-
-fn parse_lr_schedule(s: &str) -> Result<config::LrSchedule, String> {
-    s.parse()
-}
-
-fn parse_obs(s: &str) -> Result<ObsSet, String> {
-    s.parse()
 }
 
 /// `train`'s options, each marked with whether it was typed on the command line, so that
@@ -328,8 +253,6 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
         .ok_or_else(|| anyhow::anyhow!("train: no parsed arguments"))?;
     let Command::Train {
         env,
-        robot,
-        obs,
         policy,
         steps,
         seed,
@@ -349,14 +272,18 @@ fn train_args(c: Command, matches: &ArgMatches) -> anyhow::Result<TrainArgs> {
     else {
         anyhow::bail!("not the train command");
     };
+    let defaults = policy.spec();
     Ok(TrainArgs {
-        env: flag(m, "env", env),
-        robot,
-        obs,
-        policy: flag(m, "policy", policy.policy),
-        feature_dim: flag(m, "feature_dim", policy.feature_dim),
-        head: flag(m, "head", policy.head),
-        head_sharing: flag(m, "head_sharing", policy.head_sharing),
+        env: Flag {
+            value: env.kind(),
+            given: env.env.is_some(),
+        },
+        robot: env.robot,
+        obs: env.obs,
+        policy: Flag::or(policy.policy, defaults.kind),
+        feature_dim: Flag::or(policy.feature_dim, defaults.k),
+        head: Flag::or(policy.head, defaults.head),
+        head_sharing: Flag::or(policy.head_sharing, defaults.sharing),
         steps,
         seed: flag(m, "seed", seed),
         run_dir,
@@ -403,23 +330,9 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
             json,
             live: &live,
         }),
-        Command::Describe {
-            env,
-            robot,
-            obs,
-            policy,
-            feature_dim,
-            head,
-            head_sharing,
-            json,
-        } => describe::run(
-            describe::env_spec(env, obs, robot.as_deref())?,
-            policy.map(|kind| PolicySpec {
-                kind,
-                k: feature_dim,
-                head,
-                sharing: head_sharing,
-            }),
+        Command::Describe { env, policy, json } => describe::run(
+            env.spec()?,
+            policy.policy.is_some().then(|| policy.spec()),
             json,
         ),
         Command::Bench {
@@ -463,17 +376,10 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         },
         Command::Rollout {
             env,
-            robot,
-            obs,
             seed,
             actions,
             json,
-        } => rollout::run(
-            describe::env_spec(env, obs, robot.as_deref())?,
-            seed,
-            actions,
-            json,
-        ),
+        } => rollout::run(env.spec()?, seed, actions, json),
         Command::Experiment(a) => experiment::experiment(a),
         Command::Report { dir: Some(dir), .. } => experiment::report(&dir),
         Command::Report { cross, .. } => experiment::cross_schedule(&cross),
@@ -511,6 +417,15 @@ fn usage_error(e: clap::Error) -> ! {
             | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
     ) {
         e.exit();
+    }
+    // A value our parser refused already names its flag (`--steps 0 is out of range [1, …]`),
+    // as a bad config knob does: that line alone.
+    if e.kind() == ErrorKind::ValueValidation
+        && let Some(reason) = std::error::Error::source(&e).map(|s| s.to_string())
+        && reason.starts_with("--")
+    {
+        eprintln!("error: {reason}");
+        std::process::exit(2);
     }
     // clap's message, its lines up to the usage joined into one (a missing argument's name and
     // the possible values are on lines of their own), its tips left out.

@@ -17,12 +17,7 @@ use std::sync::{Mutex, MutexGuard};
 /// `robot`.
 #[pyfunction]
 pub fn env_names() -> Vec<&'static str> {
-    let generic = [EnvKind::Locomotion, EnvKind::Reach];
-    EnvKind::ALL
-        .iter()
-        .chain(&generic)
-        .map(|k| k.name())
-        .collect()
+    EnvKind::ALL.iter().map(|k| k.name()).collect()
 }
 
 /// The robots shipped in the package for the generic tasks, by name (`ant`, `hopper`,

@@ -97,16 +97,32 @@ fn unknown_env_is_a_one_line_error() {
 
 #[test]
 fn bad_bench_arguments_are_errors_not_panics() {
+    // Each flag is parsed inside its range (`knob::cmd`): one line naming the flag, exit 2,
+    // before any work.
     for (args, message) in [
-        ("--steps=0", "error: --steps must be at least 1"),
-        ("--substeps=0", "error: --substeps must be at least 1"),
+        (
+            "--steps=0",
+            "error: --steps 0 is out of range [1, 100000000]",
+        ),
+        (
+            "--substeps=0",
+            "error: --substeps 0 is out of range [1, 1000000000]",
+        ),
         (
             "--seconds=-1",
-            "error: --seconds must be a number of seconds, at least 0",
+            "error: --seconds -1 is out of range [0, 3600]",
         ),
         (
             "--seconds=inf",
-            "error: --seconds must be a number of seconds, at least 0",
+            "error: --seconds inf is out of range [0, 3600]",
+        ),
+        (
+            "--seconds=nan",
+            "error: --seconds NaN is out of range [0, 3600]",
+        ),
+        (
+            "--repeats=1000000",
+            "error: --repeats 1000000 is out of range [1, 100000]",
         ),
     ] {
         let out = learner(&["bench", "sim", args]);

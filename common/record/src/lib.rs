@@ -40,14 +40,7 @@ pub use ganglion_common::run::{DEFAULT_ROTATE_BYTES, RecordMode};
 use ganglion_common::run::{RunError, RunSection};
 use std::path::Path;
 
-/// How an episode ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Outcome {
-    Terminated,
-    Truncated,
-    Diverged,
-}
+pub use ganglion_common::env::Outcome;
 
 /// The `/episode` message, written when an episode ends.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,10 +109,7 @@ pub fn for_run(
     env: &dyn ganglion_common::env::Env,
     n_envs: usize,
 ) -> Result<Option<Recorder>, RunError> {
-    let mode = run.record_mode().map_err(|message| RunError::File {
-        path: dir.join("config.toml"),
-        message: format!("record: {message}"),
-    })?;
+    let mode = run.record;
     if mode == RecordMode::None {
         return Ok(None);
     }

@@ -316,11 +316,9 @@ impl Files {
                 live.info.ret += reward as f64;
                 live.info.length += 1;
                 live.info.end_ns = t_ns;
-                live.info.outcome = match flags {
-                    [_, _, true] => Outcome::Diverged,
-                    [true, _, _] => Outcome::Terminated,
-                    _ => Outcome::Truncated,
-                };
+                // Until the last step, whose flags decide, the outcome is a placeholder.
+                live.info.outcome =
+                    Outcome::of(flags[0], flags[1], flags[2]).unwrap_or(Outcome::Truncated);
             }
             Event::End { local, t_ns } => {
                 let Some(live) = self.live[local].take() else {

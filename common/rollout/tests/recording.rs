@@ -26,7 +26,7 @@ fn tmp(name: &str) -> PathBuf {
 /// wholly inside one chunk), made once per kind and test process.
 fn recording_of(kind: EnvKind) -> &'static Path {
     static FILES: [OnceLock<PathBuf>; 2] = [OnceLock::new(), OnceLock::new()];
-    let i = EnvKind::ALL
+    let i = EnvKind::BUILT_IN
         .iter()
         .position(|k| *k == kind)
         .expect("a kind");
@@ -219,7 +219,7 @@ fn check(kind: EnvKind, name: &str, how: Harm, k: usize) {
 
 #[test]
 fn a_damaged_chunk_loses_exactly_the_episodes_with_a_message_in_it() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let n = chunks(&std::fs::read(recording_of(kind)).expect("recording")).len();
         assert!(n >= 20, "{kind}: only {n} chunks");
         // Centipede's files have many more (small) chunks: every third, and the last ones.

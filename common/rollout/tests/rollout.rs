@@ -8,7 +8,7 @@ use ganglion_rollout::{EnvGroup, Rollout, collect_all, split_groups};
 
 #[test]
 fn any_split_of_the_envs_collects_the_same_bits() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let env = kind.make();
         let spec = PolicySpec {
             kind: PolicyKind::Individual,
@@ -52,7 +52,7 @@ fn any_split_of_the_envs_collects_the_same_bits() {
 
 #[test]
 fn node_type_statistics_groups_cover_each_coordinate_once() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let env = kind.make();
         let groups = env.layout().stat_groups();
         let mut seen: Vec<usize> = groups.concat();
@@ -63,7 +63,7 @@ fn node_type_statistics_groups_cover_each_coordinate_once() {
 
 #[test]
 fn envs_restored_from_their_cursors_continue_bit_for_bit() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::BUILT_IN {
         let env = kind.make();
         let spec = PolicySpec {
             kind: PolicyKind::Mlp,

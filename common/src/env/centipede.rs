@@ -228,38 +228,21 @@ impl Env for Centipede {
     }
 
     fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
-        self.core.check(action)?;
-        let x_before = self.front_x();
-        let finite = self.core.advance(action);
-        if !finite {
-            self.core.done = true;
-            return Ok(StepOutcome {
-                reward: 0.0,
-                terminated: true,
-                truncated: false,
-                diverged: true,
-            });
-        }
-        self.core.sim.contact_wrenches(&mut self.cfrc);
-        for w in self.cfrc.iter_mut() {
-            w.iter_mut().for_each(|c| *c = c.clamp(-1.0, 1.0));
-        }
+        let front = *self.torsos.last().expect("torsos");
+        let walked = self
+            .core
+            .walk(action, Some(&mut self.cfrc), |sim| sim.link_com(front)[0])?;
+        let w = match walked {
+            Ok(w) => w,
+            Err(diverged) => return Ok(diverged),
+        };
         self.write_obs();
-        let forward = (self.front_x() - x_before) / self.dt();
-        let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
-        let contact: f32 = self.cfrc.iter().flatten().map(|c| c * c).sum();
-        let reward =
-            forward - self.cfg.ctrl_cost_coeff * ctrl - self.cfg.contact_cost_coeff * contact
-                + self.cfg.survive_reward;
+        let c = &self.cfg;
+        // NerveNet pays the survive reward on every step, the last included.
+        let reward = w.forward - c.ctrl_cost_coeff * w.ctrl - c.contact_cost_coeff * w.contact
+            + c.survive_reward;
         let terminated = !self.healthy();
-        let truncated = !terminated && self.core.t >= self.cfg.max_steps;
-        self.core.done = terminated || truncated;
-        Ok(StepOutcome {
-            reward,
-            terminated,
-            truncated,
-            diverged: false,
-        })
+        Ok(self.core.finish(reward, terminated, self.cfg.max_steps))
     }
 
     fn task_metric(&self) -> f32 {

@@ -1,6 +1,7 @@
-//! What both tasks share: action checks, MuJoCo motor semantics, frame skip, divergence.
+//! What the tasks share: action checks, MuJoCo motor semantics, frame skip, divergence, and
+//! the step of the walking tasks (centipede and locomotion).
 
-use super::EnvError;
+use super::{EnvError, StepOutcome};
 use crate::robot::{Pose3, Robot, Sim, SimInit, SimSettings};
 use std::sync::Arc;
 
@@ -87,6 +88,51 @@ impl Core {
         self.sim.is_finite()
     }
 
+    /// The step both walking tasks take: checks `action`, advances the physics, writes the
+    /// contact wrench of every link clipped to ±1 into `cfrc` (when the task observes it) and
+    /// measures how fast `x` (a forward position, metres) moved. `Err(outcome)` is the end of
+    /// a diverged episode; the task then writes its observation and reward from [`Walked`].
+    pub fn walk(
+        &mut self,
+        action: &[f32],
+        cfrc: Option<&mut [[f32; 6]]>,
+        x: impl Fn(&Sim) -> f32,
+    ) -> Result<Result<Walked, StepOutcome>, EnvError> {
+        self.check(action)?;
+        let x_before = x(&self.sim);
+        if !self.advance(action) {
+            self.done = true;
+            return Ok(Err(StepOutcome::DIVERGED));
+        }
+        let mut contact = 0.0;
+        if let Some(cfrc) = cfrc {
+            self.sim.contact_wrenches(cfrc);
+            for w in cfrc.iter_mut() {
+                w.iter_mut().for_each(|c| *c = c.clamp(-1.0, 1.0));
+            }
+            contact = cfrc.iter().flatten().map(|c| c * c).sum::<f32>();
+        }
+        let dt = self.settings.dt * self.frame_skip as f32;
+        Ok(Ok(Walked {
+            forward: (x(&self.sim) - x_before) / dt,
+            ctrl: self.clipped.iter().map(|a| a * a).sum(),
+            contact,
+        }))
+    }
+
+    /// Ends the step of a task that did not diverge: `terminated` by its rule, else truncated
+    /// at `max_steps`.
+    pub fn finish(&mut self, reward: f32, terminated: bool, max_steps: usize) -> StepOutcome {
+        let truncated = !terminated && self.t >= max_steps;
+        self.done = terminated || truncated;
+        StepOutcome {
+            reward,
+            terminated,
+            truncated,
+            diverged: false,
+        }
+    }
+
     /// The links a recording shows: every link carrying a body, except a fixed world.
     fn shown_links(&self) -> impl Iterator<Item = usize> + '_ {
         self.robot.articulation.shown_links()
@@ -111,13 +157,23 @@ impl Core {
     }
 }
 
+/// What one step of a walking task measured, for its reward.
+pub(crate) struct Walked {
+    /// Forward velocity over the step, m/s.
+    pub forward: f32,
+    /// Σ a² of the clipped action.
+    pub ctrl: f32,
+    /// Σ of the squared clipped contact wrenches (0 when the task does not observe them).
+    pub contact: f32,
+}
+
 /// Writes `vals` at `out[*at..]` and advances `at`.
 pub(crate) fn put(out: &mut [f32], at: &mut usize, vals: &[f32]) {
     out[*at..*at + vals.len()].copy_from_slice(vals);
     *at += vals.len();
 }
 
-/// The `Env` methods both tasks answer from their `core`, `cfg`, `layout` and `obs` fields.
+/// The `Env` methods every task answers from their `core`, `cfg`, `layout` and `obs` fields.
 macro_rules! env_common {
     () => {
         fn graph(&self) -> &JointGraph {

@@ -6,7 +6,7 @@
 //! in the world, angular in the root frame), or the planar root's joint positions except the
 //! forward slide and its velocities, plus the root link's contact wrench likewise.
 
-use super::core::{Core, put};
+use super::core::{Core, env_common, put};
 use super::locomotion_config::{LocomotionConfig, VelNoise, root_body_name};
 use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
 use crate::rng::{Rng, derive_seed};
@@ -234,50 +234,13 @@ impl Locomotion {
 }
 
 impl Env for Locomotion {
+    env_common!();
+
     fn kind(&self) -> EnvKind {
         EnvKind::Locomotion
     }
     fn obs_set(&self) -> ObsSet {
         ObsSet::NerveNet
-    }
-    fn graph(&self) -> &JointGraph {
-        &self.core.robot.graph
-    }
-    fn layout(&self) -> &ObsLayout {
-        &self.layout
-    }
-    fn action_low(&self) -> &[f32] {
-        &self.core.low
-    }
-    fn action_high(&self) -> &[f32] {
-        &self.core.high
-    }
-    fn max_steps(&self) -> usize {
-        self.cfg.max_steps
-    }
-    fn dt(&self) -> f32 {
-        self.core.settings.dt * self.cfg.frame_skip as f32
-    }
-    fn frame_skip(&self) -> usize {
-        self.cfg.frame_skip
-    }
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-    fn t(&self) -> usize {
-        self.core.t
-    }
-    fn link_names(&self) -> Vec<String> {
-        self.core.link_names()
-    }
-    fn link_poses(&self, out: &mut Vec<Pose3>) {
-        self.core.link_poses(out)
-    }
-    fn robot(&self) -> &Robot {
-        &self.core.robot
-    }
-    fn sim_settings(&self) -> SimSettings {
-        self.core.settings
     }
 
     fn reset(&mut self, seed: u64) {
@@ -295,42 +258,23 @@ impl Env for Locomotion {
     }
 
     fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
-        self.core.check(action)?;
-        let x_before = self.main_x();
-        if !self.core.advance(action) {
-            self.core.done = true;
-            return Ok(StepOutcome {
-                reward: 0.0,
-                terminated: true,
-                truncated: false,
-                diverged: true,
-            });
-        }
-        let c = &self.cfg;
-        let mut contact = 0.0;
-        if c.contact_cost > 0.0 {
-            self.core.sim.contact_wrenches(&mut self.cfrc);
-            for w in self.cfrc.iter_mut() {
-                w.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
-            }
-            contact = self.cfrc.iter().flatten().map(|x| x * x).sum::<f32>();
-        }
+        let (link, f) = self.main;
+        let cfrc = (self.cfg.contact_cost > 0.0).then_some(&mut self.cfrc[..]);
+        let walked = self
+            .core
+            .walk(action, cfrc, |sim| sim.point_world(link, f.pos)[0])?;
+        let w = match walked {
+            Ok(w) => w,
+            Err(diverged) => return Ok(diverged),
+        };
         self.write_obs();
-        let forward = (self.main_x() - x_before) / self.dt();
-        let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
         let healthy = self.healthy();
         let c = &self.cfg;
-        let reward = c.forward_weight * forward - c.ctrl_cost * ctrl - c.contact_cost * contact
-            + if healthy { c.healthy_reward } else { 0.0 };
+        let reward =
+            c.forward_weight * w.forward - c.ctrl_cost * w.ctrl - c.contact_cost * w.contact
+                + if healthy { c.healthy_reward } else { 0.0 };
         let terminated = c.terminate_when_unhealthy && !healthy;
-        let truncated = !terminated && self.core.t >= c.max_steps;
-        self.core.done = terminated || truncated;
-        Ok(StepOutcome {
-            reward,
-            terminated,
-            truncated,
-            diverged: false,
-        })
+        Ok(self.core.finish(reward, terminated, c.max_steps))
     }
 
     fn task_metric(&self) -> f32 {

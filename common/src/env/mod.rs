@@ -10,7 +10,7 @@ mod core;
 mod layout;
 mod locomotion;
 mod locomotion_config;
-mod pr2;
+mod reach;
 pub mod robot_file;
 mod task;
 
@@ -18,13 +18,12 @@ pub use centipede::{Centipede, CentipedeConfig};
 pub use layout::{NodeSlice, ObsLayout};
 pub use locomotion::Locomotion;
 pub use locomotion_config::{LocomotionConfig, VelNoise};
-pub use pr2::{Pr2Config, Pr2Reach};
+pub use reach::{Reach, ReachConfig};
 pub use robot_file::{Preset, RobotFile};
 pub use task::TaskTable;
 
 use crate::robot::{JointGraph, NodeId, Pose3};
-use std::fmt;
-use std::str::FromStr;
+use std::path::Path;
 
 /// What one env step returned.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,8 +39,47 @@ pub struct StepOutcome {
 }
 
 impl StepOutcome {
+    /// The last step of an episode whose physics produced a non-finite state.
+    pub const DIVERGED: StepOutcome = StepOutcome {
+        reward: 0.0,
+        terminated: true,
+        truncated: false,
+        diverged: true,
+    };
+
     pub fn done(&self) -> bool {
         self.terminated || self.truncated
+    }
+
+    /// How the episode ended at this step, if it did: divergence first (it also sets
+    /// `terminated`), then the task's rule, then the time limit.
+    pub fn ending(&self) -> Option<Outcome> {
+        Outcome::of(self.terminated, self.truncated, self.diverged)
+    }
+}
+
+crate::named_enum! {
+    /// How an episode ended (`outcome` in recordings, `rollout --json` and the live view).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Outcome("outcome") {
+        /// By the task's own rule.
+        Terminated = "terminated",
+        /// At the time limit.
+        Truncated = "truncated",
+        /// The physics produced a non-finite state.
+        Diverged = "diverged",
+    }
+}
+
+impl Outcome {
+    /// The ending a step's three flags mean (`None` while the episode goes on).
+    pub fn of(terminated: bool, truncated: bool, diverged: bool) -> Option<Self> {
+        match (terminated, truncated, diverged) {
+            (_, _, true) => Some(Outcome::Diverged),
+            (true, _, _) => Some(Outcome::Terminated),
+            (_, true, _) => Some(Outcome::Truncated),
+            _ => None,
+        }
     }
 }
 
@@ -56,29 +94,23 @@ pub enum EnvError {
     EpisodeOver,
 }
 
-/// The tasks ganglion knows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum EnvKind {
-    Pr2,
-    Centipede,
-    /// Forward locomotion on any robot file (default: the shipped ant).
-    Locomotion,
-    /// Reaching with a site named `end` on any fixed-base robot file (default: the PR2 arm).
-    Reach,
+crate::named_enum! {
+    /// The tasks ganglion knows.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum EnvKind("env") {
+        Pr2 = "pr2",
+        Centipede = "centipede",
+        /// Forward locomotion on any robot file (default: the shipped ant).
+        Locomotion = "locomotion",
+        /// Reaching with a site named `end` on any fixed-base robot file (default: the PR2
+        /// arm).
+        Reach = "reach",
+    }
 }
 
 impl EnvKind {
-    /// The built-in tasks, each on its own robot.
-    pub const ALL: [EnvKind; 2] = [EnvKind::Pr2, EnvKind::Centipede];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            EnvKind::Pr2 => "pr2",
-            EnvKind::Centipede => "centipede",
-            EnvKind::Locomotion => "locomotion",
-            EnvKind::Reach => "reach",
-        }
-    }
+    /// The built-in tasks, each on its own robot (the others take a robot file).
+    pub const BUILT_IN: [EnvKind; 2] = [EnvKind::Pr2, EnvKind::Centipede];
 
     /// Whether the task runs on a robot file (`--robot`).
     pub fn is_generic(self) -> bool {
@@ -108,27 +140,21 @@ impl EnvKind {
     }
 }
 
-/// What each node of a task observes (`--obs`); see [`ObsSet::describe`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum ObsSet {
-    /// NerveNet's convention: each joint observes its own joint, the root the task.
-    NerveNet,
-    /// `nervenet`, and every joint also observes the task error (pr2: target − end).
-    Broadcast,
-    /// `broadcast`, and every joint also observes how it moves the end point (pr2: J_u and
-    /// J_u · (target − end)).
-    Jacobian,
+crate::named_enum! {
+    /// What each node of a task observes (`--obs`); see [`ObsSet::describe`].
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+    pub enum ObsSet("observation set") {
+        /// NerveNet's convention: each joint observes its own joint, the root the task.
+        NerveNet = "nervenet",
+        /// `nervenet`, and every joint also observes the task error (pr2: target − end).
+        Broadcast = "broadcast",
+        /// `broadcast`, and every joint also observes how it moves the end point (pr2: J_u
+        /// and J_u · (target − end)).
+        Jacobian = "jacobian",
+    }
 }
 
 impl ObsSet {
-    pub fn name(self) -> &'static str {
-        match self {
-            ObsSet::NerveNet => "nervenet",
-            ObsSet::Broadcast => "broadcast",
-            ObsSet::Jacobian => "jacobian",
-        }
-    }
-
     /// One paragraph on what the set gives each node of `kind`, and what it means for learning.
     pub fn describe(self, kind: EnvKind) -> &'static str {
         match (kind, self) {
@@ -150,26 +176,6 @@ impl ObsSet {
             (EnvKind::Centipede, _) => {
                 "root: torso height, orientation, linear and angular velocity, clipped contact wrench; joints: angle, velocity, clipped contact wrench of the link holding the hinge (NerveNet's OB_MAP for CentipedeSix, node by node)."
             }
-        }
-    }
-}
-
-impl fmt::Display for ObsSet {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for ObsSet {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "nervenet" => Ok(ObsSet::NerveNet),
-            "broadcast" => Ok(ObsSet::Broadcast),
-            "jacobian" => Ok(ObsSet::Jacobian),
-            other => Err(format!(
-                "unknown observation set '{other}' (nervenet, broadcast or jacobian)"
-            )),
         }
     }
 }
@@ -234,6 +240,21 @@ impl EnvSpec {
         Ok(spec)
     }
 
+    /// The one way from names to a task: `kind` (locomotion when `None`, as a robot file runs
+    /// a generic task), `obs` (the task's default when `None`) and the robot file at `robot`
+    /// (loaded once per process). Every command line and every `config.toml` comes here.
+    pub fn build(
+        kind: Option<EnvKind>,
+        obs: Option<ObsSet>,
+        robot: Option<&Path>,
+    ) -> Result<Self, String> {
+        let file = robot
+            .map(robot_file::load)
+            .transpose()
+            .map_err(|e| e.to_string())?;
+        Self::with_robot(kind.unwrap_or(EnvKind::Locomotion), obs, file)
+    }
+
     /// This spec with the `[task]` table `task` (checked against the task and its robot).
     pub fn with_task(mut self, task: &TaskTable) -> Result<Self, String> {
         task.validate(self.kind)?;
@@ -268,18 +289,18 @@ impl EnvSpec {
                 Box::new(Locomotion::new(f.robot.clone(), cfg).map_err(err)?)
             }
             (EnvKind::Reach, Some(f)) => {
-                let mut cfg = Pr2Config {
+                let mut cfg = ReachConfig {
                     obs: self.obs,
-                    ..Pr2Config::default()
+                    ..ReachConfig::default()
                 };
                 if let Some(t) = self.task {
                     cfg = t.reach(cfg);
                 }
-                Box::new(Pr2Reach::with_robot(f.robot.clone(), EnvKind::Reach, cfg).map_err(err)?)
+                Box::new(Reach::with_robot(f.robot.clone(), EnvKind::Reach, cfg).map_err(err)?)
             }
-            (EnvKind::Pr2, _) => Box::new(Pr2Reach::new(Pr2Config {
+            (EnvKind::Pr2, _) => Box::new(Reach::new(ReachConfig {
                 obs: self.obs,
-                ..Pr2Config::default()
+                ..ReachConfig::default()
             })),
             _ => Box::new(Centipede::new(CentipedeConfig::default())),
         })
@@ -299,27 +320,6 @@ impl From<EnvKind> for EnvSpec {
             obs: kind.default_obs(),
             robot: None,
             task: None,
-        }
-    }
-}
-
-impl fmt::Display for EnvKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for EnvKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "pr2" => Ok(EnvKind::Pr2),
-            "centipede" => Ok(EnvKind::Centipede),
-            "locomotion" => Ok(EnvKind::Locomotion),
-            "reach" => Ok(EnvKind::Reach),
-            other => Err(format!(
-                "unknown env '{other}' (pr2, centipede, locomotion or reach)"
-            )),
         }
     }
 }

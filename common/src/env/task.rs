@@ -6,7 +6,7 @@
 //! built-in `pr2` and `centipede` tasks take no table: they are fixed presets (run `reach` or
 //! `locomotion` on their robot files to change them).
 
-use super::{EnvKind, LocomotionConfig, Pr2Config};
+use super::{EnvKind, LocomotionConfig, ReachConfig};
 use serde::{Deserialize, Serialize};
 use std::sync::{Mutex, OnceLock};
 
@@ -167,8 +167,8 @@ impl TaskTable {
     }
 
     /// `cfg` with this table's keys applied (reach).
-    pub fn reach(&self, cfg: Pr2Config) -> Pr2Config {
-        Pr2Config {
+    pub fn reach(&self, cfg: ReachConfig) -> ReachConfig {
+        ReachConfig {
             ctrl_cost_weight: self.ctrl_cost.unwrap_or(cfg.ctrl_cost_weight),
             max_steps: self.max_steps.unwrap_or(cfg.max_steps),
             frame_skip: self.frame_skip.or(cfg.frame_skip),

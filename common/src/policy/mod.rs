@@ -14,106 +14,39 @@ use crate::env::ObsLayout;
 use crate::nn::{Float, Init, Mlp, MlpCache, ParamLayout};
 use crate::rng::Rng;
 use crate::robot::JointGraph;
-use std::fmt;
-use std::str::FromStr;
 
-/// Which policy architecture.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PolicyKind {
-    Mlp,
-    NerveNet,
-    Individual,
-}
-
-impl PolicyKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            PolicyKind::Mlp => "mlp",
-            PolicyKind::NerveNet => "nervenet",
-            PolicyKind::Individual => "individual",
-        }
+crate::named_enum! {
+    /// Which policy architecture.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum PolicyKind("policy") {
+        Mlp = "mlp",
+        NerveNet = "nervenet",
+        Individual = "individual",
     }
 }
 
-impl fmt::Display for PolicyKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+crate::named_enum! {
+    /// The per-joint head of the `individual` policy.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+    pub enum HeadKind("head") {
+        /// One linear map A_u per joint (the paper's method).
+        #[default]
+        Linear = "linear",
+        /// One k → 32 → 1 tanh MLP per joint.
+        Mlp = "mlp",
     }
 }
 
-impl FromStr for PolicyKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "mlp" => Ok(PolicyKind::Mlp),
-            "nervenet" => Ok(PolicyKind::NerveNet),
-            "individual" => Ok(PolicyKind::Individual),
-            other => Err(format!(
-                "unknown policy '{other}' (mlp, nervenet or individual)"
-            )),
-        }
-    }
-}
-
-/// The per-joint head of the `individual` policy.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum HeadKind {
-    /// One linear map A_u per joint (the paper's method).
-    Linear,
-    /// One k → 32 → 1 tanh MLP per joint.
-    Mlp,
-}
-
-impl HeadKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            HeadKind::Linear => "linear",
-            HeadKind::Mlp => "mlp",
-        }
-    }
-}
-
-impl FromStr for HeadKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "linear" => Ok(HeadKind::Linear),
-            "mlp" => Ok(HeadKind::Mlp),
-            other => Err(format!("unknown head '{other}' (linear or mlp)")),
-        }
-    }
-}
-
-/// Which joints share one head of the `individual` policy (`--head-sharing`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum HeadSharing {
-    /// One head per actuated joint, A_u (the paper's method).
-    #[default]
-    PerJoint,
-    /// One head per node type, shared by the joints of that type: the policy then has no
-    /// per-joint tensor and runs on robots with other joint counts (`eval --robot`).
-    PerType,
-}
-
-impl HeadSharing {
-    pub fn name(self) -> &'static str {
-        match self {
-            HeadSharing::PerJoint => "per-joint",
-            HeadSharing::PerType => "per-type",
-        }
-    }
-}
-
-impl FromStr for HeadSharing {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "per-joint" => Ok(HeadSharing::PerJoint),
-            "per-type" => Ok(HeadSharing::PerType),
-            other => Err(format!(
-                "unknown head sharing '{other}' (per-joint or per-type)"
-            )),
-        }
+crate::named_enum! {
+    /// Which joints share one head of the `individual` policy (`--head-sharing`).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+    pub enum HeadSharing("head sharing") {
+        /// One head per actuated joint, A_u (the paper's method).
+        #[default]
+        PerJoint = "per-joint",
+        /// One head per node type, shared by the joints of that type: the policy then has no
+        /// per-joint tensor and runs on robots with other joint counts (`eval --robot`).
+        PerType = "per-type",
     }
 }
 

@@ -84,7 +84,7 @@ fn loss_grad(
 
 #[test]
 fn policy_loss_grad_matches_finite_difference_f64() {
-    for env in EnvKind::ALL {
+    for env in EnvKind::BUILT_IN {
         for spec in specs() {
             let pol = policy_for(env, spec);
             let mut rng = Rng::new(17);
@@ -120,7 +120,7 @@ fn policy_loss_grad_matches_finite_difference_f64() {
 
 #[test]
 fn forward_8_rows_equals_4_then_4_and_any_split() {
-    for env in EnvKind::ALL {
+    for env in EnvKind::BUILT_IN {
         for spec in specs() {
             let pol = policy_for(env, spec);
             let p = pol.init_params(5);
@@ -156,7 +156,7 @@ fn forward_8_rows_equals_4_then_4_and_any_split() {
 
 #[test]
 fn parameter_counts_add_up_and_match_nervenet_blocks() {
-    for env in EnvKind::ALL {
+    for env in EnvKind::BUILT_IN {
         for spec in specs() {
             let c = policy_for(env, spec).counts();
             assert_eq!(c.total, c.policy_total + c.value);

@@ -96,8 +96,8 @@ impl RunFile {
         self.run.env_spec().map_err(RunError::Toml)
     }
 
-    pub fn spec(&self) -> Result<PolicySpec, RunError> {
-        self.run.spec().map_err(RunError::Toml)
+    pub fn spec(&self) -> PolicySpec {
+        self.run.spec()
     }
 }
 
@@ -156,19 +156,19 @@ mod tests {
 
     fn section() -> RunSection {
         RunSection {
-            env: "pr2".into(),
+            env: crate::env::EnvKind::Pr2,
             obs: None,
             robot: None,
-            policy: "individual".into(),
+            policy: crate::policy::PolicyKind::Individual,
             feature_dim: 4,
-            head: "linear".into(),
+            head: crate::policy::HeadKind::Linear,
             head_sharing: None,
             steps: 2048,
             seed: 1,
             envs: 8,
             actors: 0,
             steps_per_env: 256,
-            record: "none".into(),
+            record: crate::run::RecordMode::None,
             rotate_mib: 256,
             task: TaskTable::default(),
         }
@@ -208,7 +208,7 @@ mod tests {
     #[test]
     fn the_task_table_round_trips_and_is_checked() {
         let mut run = section();
-        run.env = "locomotion".into();
+        run.env = crate::env::EnvKind::Locomotion;
         run.task = toml::from_str("ctrl_cost = 0.25\nmax_steps = 300").expect("task");
         let f = RunFile {
             run,
@@ -242,5 +242,33 @@ mod tests {
         assert!(
             matches!(settings, Ok(ConfigFile::Settings { task, .. }) if task.healthy_reward == Some(0.5))
         );
+    }
+
+    /// Every `config.toml` committed under `docs/results/` (the runs, the checkpoints' configs
+    /// and the actors' copies are all this one format) reads with the one reader. Robot paths
+    /// were written absolute on the machine that ran them; they are mapped onto this checkout.
+    #[test]
+    fn every_committed_run_config_reads_with_the_one_reader() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let mut stack = vec![root.join("docs/results")];
+        let mut read = 0;
+        while let Some(dir) = stack.pop() {
+            for entry in std::fs::read_dir(&dir).expect("docs/results is readable") {
+                let path = entry.expect("entry").path();
+                if path.is_dir() {
+                    stack.push(path);
+                } else if path.file_name().is_some_and(|n| n == "config.toml") {
+                    let text = std::fs::read_to_string(&path).expect("readable");
+                    let here = format!("\"{}/common/assets/", root.display());
+                    let text = text.replace("\"/work/main/common/assets/", &here);
+                    let label = path.display().to_string();
+                    if let Err(e) = RunFile::from_toml(&text, &label) {
+                        panic!("{e}");
+                    }
+                    read += 1;
+                }
+            }
+        }
+        assert!(read >= 100, "only {read} committed configs found");
     }
 }

@@ -22,15 +22,33 @@ pub fn create(dir: &Path) -> Result<(), RunError> {
 /// Writes `bytes` to `path` through a temporary file and a rename, so a crash never leaves a
 /// half-written file under the final name.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    replace_atomic(path, |tmp| std::fs::write(tmp, bytes)).map_err(|e| RunError::File {
+        path: path.to_path_buf(),
+        message: format!("cannot write it: {e}"),
+    })
+}
+
+/// Copies the file `src` to `dst` as [`write_atomic`] writes (a pinned binary, say), without
+/// holding it in memory.
+pub fn copy_atomic(src: &Path, dst: &Path) -> Result<(), RunError> {
+    replace_atomic(dst, |tmp| std::fs::copy(src, tmp).map(|_| ())).map_err(|e| RunError::File {
+        path: dst.to_path_buf(),
+        message: format!("cannot copy {} to it: {e}", src.display()),
+    })
+}
+
+/// The one atomic replacement of a file, under every writer above and the checkpoints: `fill`
+/// writes `path.tmp`, which is flushed to disk and then renamed to `path`.
+pub fn replace_atomic(
+    path: &Path,
+    fill: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| RunError::File {
-            path: path.to_path_buf(),
-            message: format!("cannot write it: {e}"),
-        })
+    fill(&tmp)?;
+    std::fs::File::open(&tmp)?.sync_all()?;
+    std::fs::rename(&tmp, path)
 }
 
 /// Holds an exclusive `flock` on the run folder for as long as it lives, so a second learner

@@ -1,9 +1,9 @@
 //! What a run folder tells every process of the run: the `[run]` table of `config.toml` and
 //! the `pipeline.toml` of the current learner start.
 
-use crate::env::{EnvKind, EnvSpec, TaskTable};
+use crate::env::{EnvKind, EnvSpec, ObsSet, TaskTable};
 use crate::knob::{self, KnobError};
-use crate::policy::{HeadKind, PolicyKind, PolicySpec};
+use crate::policy::{HeadKind, HeadSharing, PolicyKind, PolicySpec};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -12,28 +12,30 @@ mod folder;
 pub mod ppo;
 
 pub use file::{ConfigFile, RunFile};
-pub use folder::{Lock, create, default_dir, latest_checkpoint, lock, write_atomic};
+pub use folder::{
+    Lock, copy_atomic, create, default_dir, latest_checkpoint, lock, replace_atomic, write_atomic,
+};
 
 /// What a run was asked to do; written as the `[run]` table of `config.toml`. The ranges of the
 /// numeric keys are in `knob::run`; [`RunSection::validate`] checks them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSection {
-    pub env: String,
+    pub env: EnvKind,
     /// What the nodes observe (`--obs`). Absent in runs written before observation sets
     /// existed, which used the task's default (pr2: `jacobian`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub obs: Option<String>,
+    pub obs: Option<ObsSet>,
     /// The robot file of the generic tasks (`--robot`), absolute; absent for the built-in
     /// tasks and for a generic task on its default robot.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<String>,
-    pub policy: String,
+    pub policy: PolicyKind,
     pub feature_dim: usize,
-    pub head: String,
+    pub head: HeadKind,
     /// `individual`'s head sharing, `per-joint` or `per-type` (absent: per-joint).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub head_sharing: Option<String>,
+    pub head_sharing: Option<HeadSharing>,
     /// Env steps to train for ([1, 10^12]).
     pub steps: u64,
     /// Run seed (any u64).
@@ -49,18 +51,14 @@ pub struct RunSection {
     #[serde(default)]
     pub steps_per_env: usize,
     /// Which episodes are recorded to MCAP: `all`, `none` or `every=N`.
-    #[serde(default = "default_record")]
-    pub record: String,
+    #[serde(default)]
+    pub record: RecordMode,
     /// Recording files rotate at this size, MiB ([1, 1048576]).
     #[serde(default = "default_rotate_mib")]
     pub rotate_mib: u64,
     /// The `[task]` table beside `[run]` in `config.toml` (empty: the task's defaults).
     #[serde(skip)]
     pub task: TaskTable,
-}
-
-fn default_record() -> String {
-    "all".into()
 }
 
 fn default_rotate_mib() -> u64 {
@@ -110,45 +108,32 @@ pub fn toml_error(label: &str, text: &str, e: &toml::de::Error) -> String {
 }
 
 impl RunSection {
-    /// Checks every key: names that parse, numbers in their ranges, and `envs` a multiple of
-    /// `actors`. `steps_per_env` depends on the PPO table and is checked by the learner.
+    /// Checks what serde cannot: numbers in their ranges, `envs` a multiple of `actors`, and
+    /// the task on its robot with its `[task]` table (the names were parsed on reading).
+    /// `steps_per_env` depends on the PPO table and is checked by the learner.
     pub fn validate(&self) -> Result<(), KnobError> {
-        let name = |key: &str, value: &str, parsed: Result<(), String>| {
-            parsed.map_err(|reason| KnobError::invalid(key, format!("{value:?}"), reason))
+        let task = |key: &str, value: String| {
+            self.env_spec()
+                .map(|_| ())
+                .map_err(|reason| KnobError::invalid(key, value, reason))
         };
-        name("env", &self.env, self.env_kind().map(|_| ()))?;
-        if let Some(obs) = &self.obs {
-            name("obs", obs, self.env_spec().map(|_| ()))?;
+        if let Some(obs) = self.obs {
+            task("obs", format!("{:?}", obs.name()))?;
         }
         if let Some(robot) = &self.robot {
-            name("robot", robot, self.env_spec().map(|_| ()))?;
+            task("robot", format!("{robot:?}"))?;
         }
         if !self.task.is_empty() {
             self.env_spec().map_err(KnobError::Task)?;
         }
-        name(
-            "policy",
-            &self.policy,
-            self.policy.parse::<PolicyKind>().map(|_| ()),
-        )?;
-        name(
-            "head",
-            &self.head,
-            self.head.parse::<HeadKind>().map(|_| ()),
-        )?;
-        if let Some(sharing) = &self.head_sharing {
-            name("head_sharing", sharing, self.spec().map(|_| ()))?;
-            if self.spec().is_ok_and(|s| {
-                s.sharing == crate::policy::HeadSharing::PerType && s.kind != PolicyKind::Individual
-            }) {
-                return Err(KnobError::invalid(
-                    "head_sharing",
-                    format!("{sharing:?}"),
-                    format!("is for individual, not {}", self.policy),
-                ));
-            }
+        if self.head_sharing == Some(HeadSharing::PerType) && self.policy != PolicyKind::Individual
+        {
+            return Err(KnobError::invalid(
+                "head_sharing",
+                "\"per-type\"",
+                format!("is for individual, not {}", self.policy),
+            ));
         }
-        name("record", &self.record, self.record_mode().map(|_| ()))?;
         knob::run::STEPS.check("steps", self.steps)?;
         knob::run::ENVS.check("envs", self.envs)?;
         knob::run::ACTORS.check("actors", self.actors)?;
@@ -164,66 +149,25 @@ impl RunSection {
         Ok(())
     }
 
-    pub fn env_kind(&self) -> Result<EnvKind, String> {
-        self.env.parse()
-    }
-
     /// The task, its observation set and its robot file (loaded once per process).
     pub fn env_spec(&self) -> Result<EnvSpec, String> {
-        let obs = self.obs.as_deref().map(str::parse).transpose()?;
-        let robot = self
-            .robot
-            .as_deref()
-            .map(|p| crate::env::robot_file::load(Path::new(p)).map_err(|e| e.to_string()))
-            .transpose()?;
-        EnvSpec::with_robot(self.env_kind()?, obs, robot)?.with_task(&self.task)
+        let robot = self.robot.as_deref().map(Path::new);
+        EnvSpec::build(Some(self.env), self.obs, robot)?.with_task(&self.task)
     }
 
-    pub fn spec(&self) -> Result<PolicySpec, String> {
-        Ok(PolicySpec {
-            kind: self.policy.parse::<PolicyKind>()?,
+    /// The policy architecture.
+    pub fn spec(&self) -> PolicySpec {
+        PolicySpec {
+            kind: self.policy,
             k: self.feature_dim,
-            head: self.head.parse::<HeadKind>()?,
-            sharing: self
-                .head_sharing
-                .as_deref()
-                .map(str::parse)
-                .transpose()?
-                .unwrap_or_default(),
-        })
-    }
-
-    pub fn record_mode(&self) -> Result<RecordMode, String> {
-        self.record.parse()
+            head: self.head,
+            sharing: self.head_sharing.unwrap_or_default(),
+        }
     }
 
     /// Envs each actor steps.
     pub fn envs_per_actor(&self) -> usize {
         self.envs / self.actors.max(1)
-    }
-
-    /// Reads and validates the `[run]` table of `dir/config.toml`, ignoring the rest.
-    pub fn read(dir: &Path) -> Result<Self, RunError> {
-        let path = dir.join("config.toml");
-        Self::parse(&read(&path)?, &path)
-    }
-
-    /// The `[run]` table of a `config.toml` text; `path` names it in errors.
-    pub fn parse(text: &str, path: &Path) -> Result<Self, RunError> {
-        #[derive(Deserialize)]
-        struct Only {
-            run: RunSection,
-            #[serde(default)]
-            task: TaskTable,
-        }
-        let mut only: Only = toml::from_str(text)
-            .map_err(|e| RunError::Toml(toml_error(&path.display().to_string(), text, &e)))?;
-        only.run.task = only.task;
-        only.run.validate().map_err(|e| RunError::File {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        Ok(only.run)
     }
 }
 
@@ -273,10 +217,11 @@ fn read(path: &Path) -> Result<String, RunError> {
 /// Default size at which a file is closed and the next one begun.
 pub const DEFAULT_ROTATE_BYTES: u64 = 256 << 20;
 
-/// Which episodes to record.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which episodes to record (`all` by default).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RecordMode {
     None,
+    #[default]
     All,
     /// Every n-th episode of each recorder.
     Every(u64),
@@ -294,6 +239,20 @@ impl std::str::FromStr for RecordMode {
                 _ => Err(format!("{s:?}: expected all, none or every=N with N ≥ 1")),
             },
         }
+    }
+}
+
+impl Serialize for RecordMode {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for RecordMode {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        String::deserialize(d)?
+            .parse()
+            .map_err(serde::de::Error::custom)
     }
 }
 
@@ -317,7 +276,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ganglion-run-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         std::fs::write(dir.join("config.toml"), text).expect("write");
-        let got = RunSection::read(&dir).map(|_| ());
+        let got = RunFile::read(&dir).map(|_| ());
         let _ = std::fs::remove_dir_all(&dir);
         let label = dir.join("config.toml").display().to_string();
         match (got, expected) {
@@ -340,7 +299,7 @@ mod tests {
         );
         check(
             &RUN.replace("head = \"linear\"", "head = \"wide\""),
-            Err(": head = \"wide\": unknown head 'wide' (linear or mlp)"),
+            Err(":5: head: unknown head 'wide' (linear or mlp)"),
         );
         check(
             &RUN.replace("feature_dim = 4", "feature_dim = 4096"),

@@ -70,35 +70,23 @@ pub struct PpoConfig {
     pub collect_threads: usize,
 }
 
-/// How the learning rate moves over a run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LrSchedule {
-    /// `lr · (1 − (i − 1)/n)` at iteration i of n (CleanRL's annealing).
-    Linear,
-    /// NerveNet's `update_adaptive_hyperparams`: after each update, the analytic KL(old ‖ new)
-    /// over the whole batch; above 2 × `target_kl` the lr halves, below 0.5 × `target_kl` it
-    /// grows by 1.5, and it stays within [3e-10, 1e-2]. The lr in force is learner state.
-    Adaptive,
-    /// `lr` throughout.
-    Constant,
+crate::named_enum! {
+    /// How the learning rate moves over a run.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum LrSchedule("lr schedule") {
+        /// `lr · (1 − (i − 1)/n)` at iteration i of n (CleanRL's annealing).
+        Linear = "linear",
+        /// NerveNet's `update_adaptive_hyperparams`: after each update, the analytic
+        /// KL(old ‖ new) over the whole batch; above 2 × `target_kl` the lr halves, below
+        /// 0.5 × `target_kl` it grows by 1.5, and it stays within [3e-10, 1e-2]. The lr in
+        /// force is learner state.
+        Adaptive = "adaptive",
+        /// `lr` throughout.
+        Constant = "constant",
+    }
 }
 
 impl LrSchedule {
-    pub fn name(self) -> &'static str {
-        match self {
-            LrSchedule::Linear => "linear",
-            LrSchedule::Adaptive => "adaptive",
-            LrSchedule::Constant => "constant",
-        }
-    }
-
-    pub const ALL: [LrSchedule; 3] = [
-        LrSchedule::Linear,
-        LrSchedule::Adaptive,
-        LrSchedule::Constant,
-    ];
-
     /// The schedule an old file's `anneal_lr` meant.
     fn of_anneal(anneal: bool) -> Self {
         if anneal {
@@ -106,17 +94,6 @@ impl LrSchedule {
         } else {
             LrSchedule::Constant
         }
-    }
-}
-
-impl std::str::FromStr for LrSchedule {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        LrSchedule::ALL
-            .into_iter()
-            .find(|l| l.name() == s)
-            .ok_or_else(|| format!("{s:?}: expected linear, adaptive or constant"))
     }
 }
 
@@ -268,14 +245,18 @@ impl PpoConfig {
         Ok(())
     }
 
-    /// The frozen normaliser for one weights version (the identity with `norm_obs = false`).
-    pub fn normaliser(&self, stats: &crate::norm::RunningStats) -> crate::norm::Normaliser {
+    /// How observations are normalised: the `norm_obs`, `obs_clip` and `obs_std_floor` knobs.
+    pub fn norm_settings(&self) -> NormSettings {
         NormSettings {
             norm_obs: self.norm_obs,
             obs_clip: self.obs_clip,
             obs_std_floor: self.obs_std_floor,
         }
-        .normaliser(stats)
+    }
+
+    /// The frozen normaliser for one weights version (the identity with `norm_obs = false`).
+    pub fn normaliser(&self, stats: &crate::norm::RunningStats) -> crate::norm::Normaliser {
+        self.norm_settings().normaliser(stats)
     }
 
     /// Steps per env per iteration, rounded up so an iteration is never short.
@@ -493,7 +474,7 @@ mod tests {
         check(
             "lr_schedule = \"cosine\"",
             Err(
-                "c.toml:1: lr_schedule: unknown variant `cosine`, expected one of `linear`, `adaptive`, `constant`",
+                "c.toml:1: lr_schedule: unknown lr schedule 'cosine' (linear, adaptive or constant)",
             ),
         );
         // Checked under every schedule, so a typo cannot wait for the day it is used.

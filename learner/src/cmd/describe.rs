@@ -1,22 +1,9 @@
 //! `describe`: the graph, observation layout and action bounds of a task.
 
-use anyhow::Context;
-use ganglion_common::env::{Env, EnvKind, EnvSpec, ObsSet, robot_file};
+use ganglion_common::env::{Env, EnvSpec};
 use ganglion_common::policy::{Policy, PolicySpec};
 use ganglion_common::robot::NodeType;
 use serde_json::json;
-
-/// The task of `--env`/`--task` and `--robot`: a robot file runs a generic task, locomotion
-/// unless another is named.
-pub fn env_spec(
-    env: Option<EnvKind>,
-    obs: Option<ObsSet>,
-    robot: Option<&std::path::Path>,
-) -> anyhow::Result<EnvSpec> {
-    let file = robot.map(robot_file::load).transpose().context("--robot")?;
-    let kind = env.unwrap_or(EnvKind::Locomotion);
-    EnvSpec::with_robot(kind, obs, file).map_err(anyhow::Error::msg)
-}
 
 pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
     let kind = env_spec.kind;

@@ -3,22 +3,15 @@
 use ganglion_common::env::EnvSpec;
 use ganglion_common::rng::{Rng, derive_seed};
 use serde_json::json;
-use std::str::FromStr;
 
-#[derive(Clone, Copy, Debug)]
-pub enum Actions {
-    Zero,
-    Random,
-}
-
-impl FromStr for Actions {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zero" => Ok(Actions::Zero),
-            "random" => Ok(Actions::Random),
-            other => Err(format!("unknown actions '{other}' (zero or random)")),
-        }
+ganglion_common::named_enum! {
+    /// The actions of `rollout --actions`.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Actions("actions") {
+        /// Zero torque on every actuator.
+        Zero = "zero",
+        /// Uniform in the control range, seeded by the episode's seed.
+        Random = "random",
     }
 }
 
@@ -60,15 +53,8 @@ pub fn run(spec: EnvSpec, seed: u64, actions: Actions, as_json: bool) -> anyhow:
             hash.feed(&p.pos);
             hash.feed(&p.rot);
         }
-        if out.done() {
-            let outcome = if out.diverged {
-                "diverged"
-            } else if out.terminated {
-                "terminated"
-            } else {
-                "truncated"
-            };
-            break outcome;
+        if let Some(outcome) = out.ending() {
+            break outcome.name();
         }
     };
     let hash = format!("{:016x}", hash.0);

@@ -1,7 +1,7 @@
 //! `eval`: offline evaluation of a checkpoint with the deterministic mean action.
 
 use anyhow::Context;
-use ganglion_common::env::{EnvKind, EnvSpec, robot_file};
+use ganglion_common::env::{EnvKind, EnvSpec};
 use ganglion_common::metrics::EvalSummary;
 use ganglion_common::norm::RunningStats;
 use ganglion_common::policy::Policy;
@@ -27,6 +27,7 @@ struct Episode {
 /// What `eval` runs: a checkpoint, its episodes, and optionally another robot.
 pub struct EvalArgs<'a> {
     pub checkpoint: &'a Path,
+    /// At least 1 (`knob::cmd::EPISODES`, checked by the command line).
     pub episodes: usize,
     pub seed: u64,
     pub record: Option<&'a Path>,
@@ -40,12 +41,12 @@ pub struct EvalArgs<'a> {
 /// The task of the checkpoint's run on robot `path`: locomotion for walking tasks, reach for
 /// reaching ones.
 fn target_spec(source: EnvSpec, path: &Path) -> anyhow::Result<EnvSpec> {
-    let file = robot_file::load(path).context("--robot")?;
     let kind = match source.kind {
         EnvKind::Pr2 | EnvKind::Reach => EnvKind::Reach,
         EnvKind::Centipede | EnvKind::Locomotion => EnvKind::Locomotion,
     };
-    EnvSpec::with_robot(kind, Some(source.obs), Some(file)).map_err(anyhow::Error::msg)
+    EnvSpec::build(Some(kind), Some(source.obs), Some(path))
+        .map_err(|e| anyhow::anyhow!("--robot: {e}"))
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -58,7 +59,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         json: as_json,
         live,
     } = args;
-    anyhow::ensure!(episodes >= 1, "--episodes must be at least 1");
     let TrainedPolicy {
         meta,
         env: env_spec,

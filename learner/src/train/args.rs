@@ -2,11 +2,11 @@
 //! [`RunFile`]: a flag given on the command line overrides the file, the file overrides
 //! clap's defaults, and derived keys are computed, never copied.
 
-use ganglion_common::env::{EnvKind, EnvSpec, ObsSet, robot_file};
+use ganglion_common::env::{EnvKind, EnvSpec, ObsSet};
 use ganglion_common::knob::run as ranges;
 use ganglion_common::policy::{HeadKind, HeadSharing, PolicyKind};
 use ganglion_common::run::ppo::PpoConfig;
-use ganglion_common::run::{ConfigFile, RunFile, RunSection};
+use ganglion_common::run::{ConfigFile, RecordMode, RunFile, RunSection};
 use std::path::PathBuf;
 
 pub const DEFAULT_STEPS: u64 = 1_000_000;
@@ -20,6 +20,17 @@ pub struct Flag<T> {
 }
 
 impl<T> Flag<T> {
+    /// A flag that is `None` when left out: given when typed, else `default`.
+    pub fn or(typed: Option<T>, default: T) -> Self {
+        match typed {
+            Some(value) => Flag { value, given: true },
+            None => Flag {
+                value: default,
+                given: false,
+            },
+        }
+    }
+
     /// The command line's value when given there, else the file's, else clap's default.
     pub fn over(self, file: Option<T>) -> T {
         match file {
@@ -49,7 +60,7 @@ pub struct TrainArgs {
     pub envs_per_actor: Flag<usize>,
     pub spawn: bool,
     pub resume: bool,
-    pub record: Flag<String>,
+    pub record: Flag<RecordMode>,
     pub rotate_mib: Flag<u64>,
     pub config: Option<PathBuf>,
     /// `--lr-schedule`, when given: over the file's `[ppo] lr_schedule`.
@@ -72,10 +83,6 @@ impl TrainArgs {
         ranges::ENVS_PER_ACTOR.check("--envs-per-actor", self.envs_per_actor.value)?;
         ranges::FEATURE_DIM.check("--feature-dim", self.feature_dim.value)?;
         ranges::ROTATE_MIB.check("--rotate-mib", self.rotate_mib.value)?;
-        self.record
-            .value
-            .parse::<ganglion_record::RecordMode>()
-            .map_err(|e| anyhow::anyhow!("--record {e}"))?;
         Ok(())
     }
 
@@ -83,7 +90,7 @@ impl TrainArgs {
     /// flag: a resumed run keeps its settings (a flag that repeats them is accepted).
     pub fn check_resume(&self, file: &RunFile, cfg_path: &std::path::Path) -> anyhow::Result<()> {
         let r = &file.run;
-        let spec = file.spec()?;
+        let spec = file.spec();
         let env_spec = file.env_spec()?;
         let differs = |flag: &str, given: bool, same: bool, theirs: String| {
             if given && !same {
@@ -98,7 +105,7 @@ impl TrainArgs {
             "--env",
             self.env.given,
             self.env.value == env_spec.kind,
-            format!("env = {:?}", r.env),
+            format!("env = {:?}", r.env.name()),
         )?;
         differs(
             "--obs",
@@ -125,7 +132,7 @@ impl TrainArgs {
             "--policy",
             self.policy.given,
             self.policy.value == spec.kind,
-            format!("policy = {:?}", r.policy),
+            format!("policy = {:?}", r.policy.name()),
         )?;
         differs(
             "--feature-dim",
@@ -137,7 +144,7 @@ impl TrainArgs {
             "--head",
             self.head.given,
             self.head.value == spec.head,
-            format!("head = {:?}", r.head),
+            format!("head = {:?}", r.head.name()),
         )?;
         differs(
             "--head-sharing",
@@ -173,7 +180,7 @@ impl TrainArgs {
             "--record",
             self.record.given,
             self.record.value == r.record,
-            format!("record = {:?}", r.record),
+            format!("record = \"{}\"", r.record),
         )?;
         differs(
             "--rotate-mib",
@@ -208,13 +215,8 @@ impl TrainArgs {
         }
         self.check_flags()?;
         let b = base.as_ref();
-        // The file was validated on reading, so its names parse.
-        let env = b.map(RunSection::env_kind).transpose();
-        let spec = b.map(RunSection::spec).transpose();
-        let (env, spec) = (
-            env.map_err(anyhow::Error::msg)?,
-            spec.map_err(anyhow::Error::msg)?,
-        );
+        let env = b.map(|r| r.env);
+        let spec = b.map(RunSection::spec);
         let actors = self.actors.clone().over(b.map(|r| r.actors));
         let envs = self.envs(actors, b.map(|r| r.envs))?;
         let mut kind = self.env.clone().over(env);
@@ -237,12 +239,8 @@ impl TrainArgs {
             ),
             None => same_task.and_then(|r| r.robot.clone()),
         };
-        let file = robot
-            .as_deref()
-            .map(|p| robot_file::load(std::path::Path::new(p)))
-            .transpose()
-            .map_err(|e| anyhow::anyhow!("--robot: {e}"))?;
-        let env_spec = EnvSpec::with_robot(kind, self.obs.or(file_obs), file)
+        let robot_path = robot.as_deref().map(std::path::Path::new);
+        let env_spec = EnvSpec::build(Some(kind), self.obs.or(file_obs), robot_path)
             .map_err(|e| anyhow::anyhow!("--obs/--robot: {e}"))?;
         // A settings file's [task] applies to the task run; a run's, only to its own task.
         let task = file_task
@@ -256,21 +254,20 @@ impl TrainArgs {
             anyhow::bail!("{}: [task]: {e}", file.display());
         }
         let run = RunSection {
-            env: kind.name().into(),
-            obs: Some(env_spec.obs.name().into()),
+            env: kind,
+            obs: Some(env_spec.obs),
             robot,
-            policy: self.policy.clone().over(spec.map(|s| s.kind)).name().into(),
+            policy: self.policy.clone().over(spec.map(|s| s.kind)),
             feature_dim: self.feature_dim.clone().over(spec.map(|s| s.k)),
-            head: self.head.clone().over(spec.map(|s| s.head)).name().into(),
+            head: self.head.clone().over(spec.map(|s| s.head)),
             head_sharing: Some(self.head_sharing.clone().over(spec.map(|s| s.sharing)))
-                .filter(|s| *s != HeadSharing::PerJoint)
-                .map(|s| s.name().into()),
+                .filter(|s| *s != HeadSharing::PerJoint),
             steps: self.steps.or(b.map(|r| r.steps)).unwrap_or(DEFAULT_STEPS),
             seed: self.seed.clone().over(b.map(|r| r.seed)),
             envs,
             actors,
             steps_per_env: ppo.steps_per_env(envs),
-            record: self.record.clone().over(b.map(|r| r.record.clone())),
+            record: self.record.clone().over(b.map(|r| r.record)),
             rotate_mib: self.rotate_mib.clone().over(b.map(|r| r.rotate_mib)),
             task,
         };
@@ -336,7 +333,7 @@ mod tests {
             envs_per_actor: flag(4, false),
             spawn: true,
             resume: false,
-            record: flag("all".into(), false),
+            record: flag(RecordMode::All, false),
             rotate_mib: flag(256, false),
             config: None,
             lr_schedule: None,
@@ -361,7 +358,7 @@ mod tests {
         args.seed = flag(9, true);
         args.actors = flag(0, true);
         args.envs = Some(6);
-        args.record = flag("none".into(), true);
+        args.record = flag(RecordMode::None, true);
         let mut f = args.fresh_run_file().expect("resolves");
         f.ppo.epochs = 3;
         f.to_toml()
@@ -387,7 +384,7 @@ mod tests {
         assert_eq!((f.run.seed, f.run.envs, f.run.steps), (3, 4, 8192));
         // Derived from the new envs, not copied from the file's 342.
         assert_eq!(f.run.steps_per_env, 512);
-        assert_eq!((f.run.env.as_str(), f.ppo.epochs), ("centipede", 3));
+        assert_eq!((f.run.env, f.ppo.epochs), (EnvKind::Centipede, 3));
     }
 
     #[test]
@@ -449,7 +446,7 @@ mod tests {
             (
                 "env = \"centipede\"",
                 "env = \"walker\"",
-                "env = \"walker\": unknown env",
+                ":2: env: unknown env 'walker'",
             ),
         ] {
             let text = run_config().replace(from, to);
@@ -471,7 +468,7 @@ mod tests {
             args.config = Some(write("ppo.toml", text));
             let f = args.fresh_run_file().expect(text);
             assert_eq!(f.ppo.lr, 0.001);
-            assert_eq!(f.run.env, "pr2");
+            assert_eq!(f.run.env, EnvKind::Pr2);
         }
         let mut args = defaults();
         args.config = Some(write("mixed.toml", "lr = 0.001\n[ppo]\nepochs = 2\n"));

@@ -37,7 +37,7 @@ struct Setup {
     run_file: RunFile,
     config_text: String,
     cfg: PpoConfig,
-    kind: EnvSpec,
+    env_spec: EnvSpec,
     policy: Policy,
     state: LearnerState,
     tracker: EnvTracker,
@@ -123,11 +123,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let first_incarnation = s.start * wire::INCARNATIONS_PER_START;
     let mut collector = if r.actors == 0 {
         let parts = s.cfg.collect_threads.clamp(1, r.envs);
-        let env = s.kind.make();
+        let env = s.env_spec.make();
         let groups = (0..parts)
             .map(|p| {
                 let (lo, hi) = (p * r.envs / parts, (p + 1) * r.envs / parts);
-                let mut g = EnvGroup::restore(s.kind, r.seed, lo, &s.tracker.cursors[lo..hi])
+                let mut g = EnvGroup::restore(s.env_spec, r.seed, lo, &s.tracker.cursors[lo..hi])
                     .map_err(|e| anyhow::anyhow!("cannot restore the envs: {e}"))?;
                 // In-process collectors record as actors 0..parts would.
                 let rec = ganglion_record::for_run(
@@ -187,7 +187,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         Collector::Actors(Box::new(p))
     };
-    let live = crate::live::Live::start(&args.net.live, s.kind, r.seed, r.envs)?;
+    let live = crate::live::Live::start(&args.net.live, s.env_spec, r.seed, r.envs)?;
     let result = train_loop(&mut s, &mut collector, args.json, live.as_ref());
     drop(live);
     let recorded = match &mut collector {
@@ -210,7 +210,7 @@ fn train_loop(
 ) -> anyhow::Result<()> {
     let r = s.run_file.run.clone();
     let iterations = s.cfg.iterations_for(r.steps, r.envs);
-    let env = s.kind.make();
+    let env = s.env_spec.make();
     let shape = RolloutShape {
         n_envs: r.envs,
         n_steps: r.steps_per_env,
@@ -367,13 +367,13 @@ fn mean_episode(episodes: &[(f64, usize)]) -> (f64, f64) {
 fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     let run_file = args.fresh_run_file()?;
     let r = &run_file.run;
-    let (kind, spec) = (run_file.env_spec()?, run_file.spec()?);
-    let env = kind.make();
+    let (env_spec, spec) = (run_file.env_spec()?, run_file.spec());
+    let env = env_spec.make();
     let policy = Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
     let dir = args
         .run_dir
         .clone()
-        .unwrap_or_else(|| run::default_dir(kind.kind, &spec));
+        .unwrap_or_else(|| run::default_dir(env_spec.kind, &spec));
     if dir.join("config.toml").exists() {
         anyhow::bail!(
             "{} already holds a run; continue it with --resume, or pick another --run-dir",
@@ -388,7 +388,7 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
         dir,
         lock,
         run_file,
-        kind,
+        env_spec,
         policy,
         (state, tracker),
         (0, None),
@@ -417,15 +417,10 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
     if let Some(steps) = args.steps {
         run_file.run.steps = steps;
     }
-    let kind = run_file.env_spec()?;
-    let env = kind.make();
-    let policy = Policy::new(
-        run_file.spec()?,
-        env.graph(),
-        env.layout(),
-        env.action_dim(),
-    )
-    .map_err(|e| anyhow::anyhow!("{}: {e}", cfg_path.display()))?;
+    let env_spec = run_file.env_spec()?;
+    let env = env_spec.make();
+    let policy = Policy::new(run_file.spec(), env.graph(), env.layout(), env.action_dim())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", cfg_path.display()))?;
     let ck_path = run::latest_checkpoint(&dir)?;
     let ck = checkpoint::load(&ck_path, &policy.layout, policy.obs_dim)?;
     let r = &run_file.run;
@@ -455,7 +450,7 @@ fn resume(args: &TrainArgs) -> anyhow::Result<Setup> {
         dir,
         lock,
         run_file,
-        kind,
+        env_spec,
         policy,
         (state, tracker),
         (start, Some(ck_path)),
@@ -466,7 +461,7 @@ fn finish_setup(
     dir: PathBuf,
     lock: run::Lock,
     run_file: RunFile,
-    kind: EnvSpec,
+    env_spec: EnvSpec,
     policy: Policy,
     (state, tracker): (LearnerState, EnvTracker),
     (start, resumed_from): (u32, Option<PathBuf>),
@@ -479,7 +474,7 @@ fn finish_setup(
         _lock: lock,
         run_file,
         config_text,
-        kind,
+        env_spec,
         policy,
         state,
         tracker,
@@ -511,10 +506,10 @@ fn save(s: &Setup) -> anyhow::Result<PathBuf> {
     let path = s.dir.join("checkpoints").join(ckpt_name(s.state.iteration));
     let run = &s.run_file.run;
     let meta = Meta {
-        env: run.env.clone(),
-        policy: run.policy.clone(),
+        env: run.env.name().into(),
+        policy: run.policy.name().into(),
         k: run.feature_dim,
-        head: run.head.clone(),
+        head: run.head.name().into(),
         step: s.state.step,
         iteration: s.state.iteration,
         version: ganglion_common::VERSION.into(),

@@ -19,10 +19,6 @@ use std::time::{Duration, Instant};
 const OBS_DIM: usize = 69;
 
 pub fn ipc(floats: usize, repeats: usize, as_json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        floats > 0 && repeats > 0,
-        "--floats and --repeats must be at least 1"
-    );
     let run = format!("bench-{}", wire::new_run_id());
     let norm = RunningStats::new(OBS_DIM).normaliser(10.0, 0.0);
     let params: Vec<f32> = (0..floats).map(|i| (i as f32).sin()).collect();

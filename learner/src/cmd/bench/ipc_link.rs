@@ -26,10 +26,6 @@ const PATIENCE: Duration = Duration::from_secs(10);
 
 /// The learner's end; spawns the actor's end and times `repeats` broadcasts.
 pub fn ipc_link(floats: usize, repeats: usize, as_json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        floats > 0 && repeats > 0,
-        "--floats and --repeats must be at least 1"
-    );
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();

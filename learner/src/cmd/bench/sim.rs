@@ -22,7 +22,8 @@ use std::time::Instant;
 /// Substeps a random control is held for in the physics rollout (as the MuJoCo check).
 const CONTROL_HOLD: usize = 5;
 
-/// What `bench sim` measures and for how long.
+/// What `bench sim` measures and for how long; the command line keeps each number in its
+/// range (`knob::cmd`).
 #[derive(Clone, Copy, Debug)]
 pub struct SimBench {
     /// Env steps per repeat, at least.
@@ -104,17 +105,6 @@ fn time_physics(env: &dyn Env, bench: &SimBench) -> anyhow::Result<(f64, usize)>
     Ok((seconds, substeps))
 }
 
-fn check(bench: &SimBench) -> anyhow::Result<()> {
-    anyhow::ensure!(bench.steps > 0, "--steps must be at least 1");
-    anyhow::ensure!(bench.repeats > 0, "--repeats must be at least 1");
-    anyhow::ensure!(bench.substeps > 0, "--substeps must be at least 1");
-    anyhow::ensure!(
-        bench.seconds.is_finite() && bench.seconds >= 0.0,
-        "--seconds must be a number of seconds, at least 0"
-    );
-    Ok(())
-}
-
 /// µs per substep of each repeat, given (seconds, substeps) per repeat.
 fn us_per_substep(times: &[(f64, usize)]) -> Vec<f64> {
     times.iter().map(|&(t, n)| t * 1e6 / n as f64).collect()
@@ -126,7 +116,7 @@ fn min(xs: &[f64]) -> f64 {
 
 /// What `bench sim` runs: the built-in tasks, then locomotion on every other shipped robot.
 fn benched() -> Vec<(String, EnvSpec)> {
-    let mut out: Vec<(String, EnvSpec)> = EnvKind::ALL
+    let mut out: Vec<(String, EnvSpec)> = EnvKind::BUILT_IN
         .iter()
         .map(|&k| (k.name().to_string(), EnvSpec::from(k)))
         .collect();
@@ -141,7 +131,6 @@ fn benched() -> Vec<(String, EnvSpec)> {
 }
 
 pub fn sim(bench: SimBench, as_json: bool) -> anyhow::Result<()> {
-    check(&bench)?;
     let repeats = bench.repeats;
     let mut out = serde_json::Map::new();
     for (kind, spec) in benched() {

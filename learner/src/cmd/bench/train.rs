@@ -24,7 +24,6 @@ const MODES: [(&str, &[&str], usize); 4] = [
 ];
 
 pub fn train(iterations: usize, as_json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(iterations > 0, "--iterations must be at least 1");
     let exe = std::env::current_exe()?;
     let base = std::env::temp_dir().join(format!("ganglion-bench-train-{}", std::process::id()));
     let steps = (iterations * 2048).to_string();

@@ -1,4 +1,5 @@
-//! PR2 reach: the 7-DoF Pusher arm moves its fingertip centre to a reachable target.
+//! The reach task: an arm moves its end point to a reachable target. `pr2` is this task on
+//! the 7-DoF PR2 (Pusher) arm; `reach` is it on any fixed-base robot file with an `end` site.
 
 use super::core::{Core, env_common, put};
 use super::{Env, EnvError, EnvKind, ObsLayout, ObsSet, StepOutcome};
@@ -10,7 +11,7 @@ use std::sync::Arc;
 
 /// Settings of the reach task.
 #[derive(Clone, Debug)]
-pub struct Pr2Config {
+pub struct ReachConfig {
     /// Weight of the control cost ‖a‖² in the reward (default 0, as in the paper).
     pub ctrl_cost_weight: f32,
     /// Env steps per episode (default 100).
@@ -23,9 +24,9 @@ pub struct Pr2Config {
     pub frame_skip: Option<usize>,
 }
 
-impl Default for Pr2Config {
+impl Default for ReachConfig {
     fn default() -> Self {
-        Pr2Config {
+        ReachConfig {
             ctrl_cost_weight: 0.0,
             max_steps: 100,
             solver_iterations: 1,
@@ -44,10 +45,10 @@ impl Default for Pr2Config {
 /// The jacobian fields are ours, beyond NerveNet's convention: the graph policies share one
 /// encoder over all joints, so without them a joint node cannot tell which way it moves the end
 /// point, and `individual` at small k did not learn (0.59 m final distance after 300k steps).
-pub struct Pr2Reach {
+pub struct Reach {
     /// `pr2`, or `reach` on another robot.
     kind: EnvKind,
-    cfg: Pr2Config,
+    cfg: ReachConfig,
     core: Core,
     layout: ObsLayout,
     /// Link and local position of the `end` site.
@@ -60,15 +61,15 @@ pub struct Pr2Reach {
 const INIT_NOISE: f64 = 0.1;
 const FRAME_SKIP: usize = 5;
 
-impl Pr2Reach {
-    pub fn new(cfg: Pr2Config) -> Self {
+impl Reach {
+    pub fn new(cfg: ReachConfig) -> Self {
         Self::with_robot(Arc::new(Robot::pr2()), EnvKind::Pr2, cfg)
             .expect("pr2.xml has an 'end' site on a fixed base")
     }
 
     /// The reach task on any fixed-base robot with a site named `end`, the end point (the
     /// generic `reach`; `pr2` is this on `pr2.xml`). One env step is about 0.05 s.
-    pub fn with_robot(robot: Arc<Robot>, kind: EnvKind, cfg: Pr2Config) -> Result<Self, String> {
+    pub fn with_robot(robot: Arc<Robot>, kind: EnvKind, cfg: ReachConfig) -> Result<Self, String> {
         let model = &robot.model;
         if robot.articulation.free_base {
             return Err("reach needs a fixed-base robot (this one has a free joint)".into());
@@ -98,7 +99,7 @@ impl Pr2Reach {
             ((0.05 / model.timestep).round() as usize).max(1)
         };
         let core = Core::new(robot, settings, frame_skip);
-        let mut env = Pr2Reach {
+        let mut env = Reach {
             kind,
             cfg,
             core,
@@ -227,7 +228,7 @@ fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-impl Env for Pr2Reach {
+impl Env for Reach {
     env_common!();
 
     fn target(&self) -> Option<[f32; 3]> {
@@ -257,27 +258,15 @@ impl Env for Pr2Reach {
 
     fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
         self.core.check(action)?;
-        let finite = self.core.advance(action);
-        let truncated = self.core.t >= self.cfg.max_steps;
-        if !finite {
+        if !self.core.advance(action) {
             self.core.done = true;
-            return Ok(StepOutcome {
-                reward: 0.0,
-                terminated: true,
-                truncated: false,
-                diverged: true,
-            });
+            return Ok(StepOutcome::DIVERGED);
         }
         self.write_obs();
         let ctrl: f32 = self.core.clipped.iter().map(|a| a * a).sum();
         let reward = -self.distance() - self.cfg.ctrl_cost_weight * ctrl;
-        self.core.done = truncated;
-        Ok(StepOutcome {
-            reward,
-            terminated: false,
-            truncated,
-            diverged: false,
-        })
+        // Reaching never terminates; it ends at the time limit.
+        Ok(self.core.finish(reward, false, self.cfg.max_steps))
     }
 
     fn task_metric(&self) -> f32 {
@@ -285,7 +274,7 @@ impl Env for Pr2Reach {
     }
 }
 
-impl Pr2Reach {
+impl Reach {
     /// Node of actuated hinge `h`, for tests.
     pub fn node_of_hinge(&self, h: usize) -> Option<NodeId> {
         let g = &self.core.robot.graph;
