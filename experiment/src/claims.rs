@@ -1,8 +1,8 @@
 //! The paper's claims C1–C4 judged on a sweep's runs, by the three-valued rule of `stats`,
 //! which the report states before any result.
 
-use super::record::RunResult;
 use super::report::{By, Task};
+use super::run_files::RunResult;
 use super::stats::{Better, Comparison, Rule, compare, summary, welch};
 use super::tables::{decimals, ks, pm, values};
 use super::timing::minutes;
@@ -246,6 +246,21 @@ pub fn claims(by: &By, task: Task, rule: Rule, paper_pct: Option<f64>) -> Vec<Cl
     out
 }
 
+/// The claims `names`, each not tested for want of `needs`.
+fn not_tested(names: &[&'static str], needs: &str, fig: &'static str) -> Vec<Claim> {
+    names
+        .iter()
+        .map(|&name| {
+            (
+                name,
+                Verdict::NotTested(needs.to_string()),
+                String::new(),
+                fig,
+            )
+        })
+        .collect()
+}
+
 /// C3 (both accountings) and C4: individual at k* against mlp and nervenet at the largest k.
 fn cost_claims(
     by: &By,
@@ -258,17 +273,7 @@ fn cost_claims(
     let c3_paper = "C3 Far fewer parameters | paper's accounting: the method's heads A_u alone";
     let fig = "the paper's table above";
     let Some(top) = cell_values(by, "individual", kmax, task) else {
-        let needs = format!("individual at k={kmax}");
-        return vec![
-            (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
-            (
-                c3_paper,
-                Verdict::NotTested(needs.clone()),
-                String::new(),
-                fig,
-            ),
-            (c4, Verdict::NotTested(needs), String::new(), fig),
-        ];
+        return not_tested(&[c3, c3_paper, c4], &format!("individual at k={kmax}"), fig);
     };
     let kstar = ks
         .iter()
@@ -291,17 +296,11 @@ fn cost_claims(
     let basis =
         format!("k* = {kstar}, the smallest k at which individual is not worse than at k={kmax}");
     if opponents.is_empty() {
-        let needs = format!("mlp or nervenet at k={kmax}");
-        return vec![
-            (c3, Verdict::NotTested(needs.clone()), String::new(), fig),
-            (
-                c3_paper,
-                Verdict::NotTested(needs.clone()),
-                String::new(),
-                fig,
-            ),
-            (c4, Verdict::NotTested(needs), String::new(), fig),
-        ];
+        return not_tested(
+            &[c3, c3_paper, c4],
+            &format!("mlp or nervenet at k={kmax}"),
+            fig,
+        );
     }
     // C3: exact counts.
     let n = ind[0].params.policy_total;
@@ -419,8 +418,8 @@ fn faster(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::sample;
     use crate::report::by_cell;
+    use crate::run_files::sample;
     use std::collections::BTreeMap;
 
     /// Three seeds of each (variant, k, distances), all 60 s.

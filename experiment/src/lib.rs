@@ -18,9 +18,9 @@ mod health;
 mod plan;
 pub mod plot;
 mod preset;
-mod record;
 mod report;
 mod revision;
+mod run_files;
 mod runner;
 mod stats;
 mod sweep;
@@ -32,7 +32,7 @@ pub use report::{cross_schedule, report};
 use anyhow::Context;
 use ganglion_common::signals;
 use preset::{Run, VARIANTS, dedup_keep_order, preset, runs, variant_indices};
-use record::{RunResult, read_json, write_json};
+use run_files::{RunResult, read_json, write_json};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -262,7 +262,7 @@ mod tests {
             std::fs::create_dir_all(&dir).expect("tmp");
             let (variant, k) = name.split_once("-k").expect("name");
             let k = k.trim_end_matches("-s1").parse().expect("k");
-            let r = record::sample(variant, k, 1, 0.01, wall);
+            let r = run_files::sample(variant, k, 1, 0.01, wall);
             write_json(&dir.join("result.json"), &r).expect("write");
         }
         // nervenet-k4 has no finished twin at k=4, so it costs what nervenet-k64 took.

@@ -7,8 +7,8 @@
 //! at once in one folder, on one host or on many that share it.
 
 use super::preset::{Run, preset};
-use super::record::read_json;
 use super::revision::{Pinned, binary_revision};
+use super::run_files::read_json;
 use super::runner;
 use anyhow::Context;
 use ganglion_common::signals;

@@ -2,7 +2,7 @@
 //! with `results.csv` (one row per run), `summary.csv` (per variant and k, over seeds) and
 //! `curves.csv` beside it, and the PNG figures.
 
-use super::record::{RunResult, read_json};
+use super::run_files::{RunResult, read_json};
 use super::stats::{Better, summary};
 use anyhow::Context;
 use ganglion_common::metrics;

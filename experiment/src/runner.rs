@@ -3,10 +3,10 @@
 //! `runs/<name>/`.
 
 use super::preset::{Preset, Run, VARIANTS};
-use super::record::{
+use super::revision::Pinned;
+use super::run_files::{
     HEARTBEAT_S, OpenStart, RunResult, RunTime, config_obs, read_json, write_json,
 };
-use super::revision::Pinned;
 use anyhow::Context;
 use ganglion_common::cpu::CpuClock;
 use ganglion_common::metrics::{EvalSummary, TrainSummary};

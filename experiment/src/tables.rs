@@ -3,8 +3,8 @@
 
 use super::health::{HealthBy, mark};
 use super::preset::VARIANTS;
-use super::record::RunResult;
 use super::report::{By, Task};
+use super::run_files::RunResult;
 use super::stats::{Summary, summary};
 use super::timing::{BUSY_SHARE, left_out, minutes};
 use serde_json::Value;
@@ -368,8 +368,8 @@ pub fn revisions(by: &By) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::sample;
     use crate::report::by_cell;
+    use crate::run_files::sample;
     use std::collections::BTreeMap;
 
     #[test]

@@ -12,7 +12,7 @@
 //! runs = ["mlp-k16-s3", "nervenet-k16-s3"]
 //! ```
 
-use super::record::RunResult;
+use super::run_files::RunResult;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -132,7 +132,7 @@ pub fn left_out(all: &[&RunResult]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::sample;
+    use crate::run_files::sample;
 
     /// A fresh folder of this test process.
     fn folder(name: &str) -> std::path::PathBuf {

@@ -68,7 +68,7 @@ impl Recorder {
             link_names: env.link_names(),
             open: Vec::new(),
             next_seq: 0,
-            live: vec![None; n_envs],
+            in_flight: vec![None; n_envs],
             tf: vec![None; n_envs],
         };
         let thread = std::thread::Builder::new()
@@ -188,7 +188,7 @@ impl Drop for Recorder {
 
 /// An episode being written.
 #[derive(Clone)]
-struct Live {
+struct InFlight {
     file: usize,
     info: EpisodeInfo,
     slot: usize,
@@ -211,7 +211,7 @@ struct Files {
     link_names: Vec<String>,
     open: Vec<OpenFile>,
     next_seq: u32,
-    live: Vec<Option<Live>>,
+    in_flight: Vec<Option<InFlight>>,
     /// The `/tf` message of each local env, refilled every step.
     tf: Vec<Option<foxglove::messages::FrameTransforms>>,
 }
@@ -271,7 +271,7 @@ impl Files {
                 })?;
                 write(f, 3, env, t_ns, buf)?;
                 self.tf[local] = None; // a local env may stand for another global env now
-                self.live[local] = Some(Live {
+                self.in_flight[local] = Some(InFlight {
                     file,
                     info,
                     slot: local,
@@ -286,15 +286,15 @@ impl Files {
                 flags,
                 poses,
             } => {
-                let Some(live) = self.live[local].as_mut() else {
+                let Some(in_flight) = self.in_flight[local].as_mut() else {
                     return Ok(());
                 };
-                let f = &mut self.open[live.file];
-                let env = live.info.env;
+                let f = &mut self.open[in_flight.file];
+                let env = in_flight.info.env;
                 buf.clear();
                 let names = &self.link_names;
                 let tf = self.tf[local]
-                    .get_or_insert_with(|| transforms_template(env, live.slot, names));
+                    .get_or_insert_with(|| transforms_template(env, in_flight.slot, names));
                 set_poses(tf, &poses, t_ns);
                 tf.encode(buf).map_err(|e| RecordError::File {
                     path: f.path.clone(),
@@ -303,8 +303,8 @@ impl Files {
                 write(f, 2, env, t_ns, buf)?;
                 let step = Step {
                     env,
-                    episode: live.info.episode,
-                    t: live.info.length,
+                    episode: in_flight.info.episode,
+                    t: in_flight.info.length,
                     obs,
                     action,
                     reward,
@@ -313,20 +313,20 @@ impl Files {
                     diverged: flags[2],
                 };
                 write(f, 1, env, t_ns, &step.to_bytes())?;
-                live.info.ret += reward as f64;
-                live.info.length += 1;
-                live.info.end_ns = t_ns;
+                in_flight.info.ret += reward as f64;
+                in_flight.info.length += 1;
+                in_flight.info.end_ns = t_ns;
                 // Until the last step, whose flags decide, the outcome is a placeholder.
-                live.info.outcome =
+                in_flight.info.outcome =
                     Outcome::of(flags[0], flags[1], flags[2]).unwrap_or(Outcome::Truncated);
             }
             Event::End { local, t_ns } => {
-                let Some(live) = self.live[local].take() else {
+                let Some(in_flight) = self.in_flight[local].take() else {
                     return Ok(());
                 };
-                let f = &mut self.open[live.file];
-                let json = serde_json::to_vec(&live.info).expect("episode info serialises");
-                write(f, 0, live.info.env, t_ns, &json)?;
+                let f = &mut self.open[in_flight.file];
+                let json = serde_json::to_vec(&in_flight.info).expect("episode info serialises");
+                write(f, 0, in_flight.info.env, t_ns, &json)?;
                 // At most the episodes in flight are lost if the process dies now.
                 f.w.flush().map_err(io_err(&f.path))?;
                 f.in_flight -= 1;
@@ -340,7 +340,7 @@ impl Files {
         Ok(())
     }
 
-    /// Finishes closing files without episodes in flight. Indices of live episodes stay
+    /// Finishes closing files without episodes in flight. Indices of episodes in flight stay
     /// valid because finished files are kept (only their writers are finished).
     fn close_finished(&mut self) -> Result<(), RecordError> {
         for f in &mut self.open {

@@ -5,7 +5,7 @@
 
 use ganglion_common::env::EnvKind;
 use ganglion_common::norm::RunningStats;
-use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{Policy, PolicyKind, PolicySpec};
 use ganglion_record::{
     self as record, DEFAULT_ROTATE_BYTES, FileScan, RecordMode, Recorder, RecorderConfig, Step,
 };
@@ -33,12 +33,7 @@ fn recording_of(kind: EnvKind) -> &'static Path {
     FILES[i].get_or_init(|| {
         let dir = tmp(&format!("source-{kind}"));
         let env = kind.make();
-        let spec = PolicySpec {
-            kind: PolicyKind::Mlp,
-            k: 16,
-            head: HeadKind::Linear,
-            sharing: HeadSharing::PerJoint,
-        };
+        let spec = PolicySpec::of(PolicyKind::Mlp, 16);
         let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(1);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);

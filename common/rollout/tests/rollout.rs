@@ -2,7 +2,7 @@
 
 use ganglion_common::env::EnvKind;
 use ganglion_common::norm::RunningStats;
-use ganglion_common::policy::{HeadKind, HeadSharing, Policy, PolicyKind, PolicySpec};
+use ganglion_common::policy::{Policy, PolicyKind, PolicySpec};
 use ganglion_rollout::episode::EnvTracker;
 use ganglion_rollout::{EnvGroup, Rollout, collect_all, split_groups};
 
@@ -10,12 +10,7 @@ use ganglion_rollout::{EnvGroup, Rollout, collect_all, split_groups};
 fn any_split_of_the_envs_collects_the_same_bits() {
     for kind in EnvKind::BUILT_IN {
         let env = kind.make();
-        let spec = PolicySpec {
-            kind: PolicyKind::Individual,
-            k: 4,
-            head: HeadKind::Linear,
-            sharing: HeadSharing::PerJoint,
-        };
+        let spec = PolicySpec::of(PolicyKind::Individual, 4);
         let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(2);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);
@@ -65,12 +60,7 @@ fn node_type_statistics_groups_cover_each_coordinate_once() {
 fn envs_restored_from_their_cursors_continue_bit_for_bit() {
     for kind in EnvKind::BUILT_IN {
         let env = kind.make();
-        let spec = PolicySpec {
-            kind: PolicyKind::Mlp,
-            k: 8,
-            head: HeadKind::Linear,
-            sharing: HeadSharing::PerJoint,
-        };
+        let spec = PolicySpec::of(PolicyKind::Mlp, 8);
         let policy = Policy::for_env(spec, &*env).expect("policy");
         let params = policy.init_params(4);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 0.0);

@@ -62,6 +62,19 @@ pub struct PolicySpec {
     pub sharing: HeadSharing,
 }
 
+impl PolicySpec {
+    /// `kind` with feature dimension `k`, and `individual`'s heads at their defaults: linear
+    /// and per joint (the paper's method).
+    pub fn of(kind: PolicyKind, k: usize) -> Self {
+        PolicySpec {
+            kind,
+            k,
+            head: HeadKind::Linear,
+            sharing: HeadSharing::PerJoint,
+        }
+    }
+}
+
 /// Exact parameter counts by component.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ParamCounts {

@@ -176,16 +176,7 @@ fn parameter_counts_add_up_and_match_nervenet_blocks() {
     }
     // NerveNet's blocks at k = 64 (reference/nervenet.md §4): one message MLP is 3 layers there
     // (12,480); ours is k → k → k per type (2 × 8,320); one GRU is 6·64² + 3·64 = 24,768.
-    let c = policy_for(
-        EnvKind::Centipede,
-        PolicySpec {
-            kind: PolicyKind::NerveNet,
-            k: 64,
-            head: HeadKind::Linear,
-            sharing: HeadSharing::PerJoint,
-        },
-    )
-    .counts();
+    let c = policy_for(EnvKind::Centipede, PolicySpec::of(PolicyKind::NerveNet, 64)).counts();
     assert_eq!(c.propagation, 2 * 8_320 + 2 * 24_768);
     assert_eq!(c.heads, 64 * 64 + 64 + 64 * 64 + 64 + 64 + 1);
     assert_eq!(c.log_std, 16);

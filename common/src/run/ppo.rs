@@ -10,6 +10,11 @@ use serde::{Deserialize, Serialize};
 /// has a valid range with a finite upper bound (in brackets below, also in `ranges`); a value
 /// outside it is refused by [`PpoConfig::validate`]. The two clipping bounds can be switched off
 /// with the string `"off"`, never with a huge number.
+///
+/// Three knobs steer the learner's loop rather than the algorithm: `checkpoint_every`,
+/// `threads` and `collect_threads`. They stay in `[ppo]` because every run folder written so
+/// far (the committed sweeps among them) has them there, and a second table would need a
+/// second reader for the old files.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PpoConfig {

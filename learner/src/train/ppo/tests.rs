@@ -115,12 +115,7 @@ fn ppo_loss_grad_matches_finite_difference_f64() {
 fn nan_guard_skips_updates_and_leaves_weights_untouched() {
     let kind = EnvKind::Pr2;
     let env = kind.make();
-    let spec = PolicySpec {
-        kind: PolicyKind::Individual,
-        k: 4,
-        head: HeadKind::Linear,
-        sharing: HeadSharing::PerJoint,
-    };
+    let spec = PolicySpec::of(PolicyKind::Individual, 4);
     let policy = Policy::for_env(spec, &*env).expect("policy");
     let cfg = PpoConfig {
         steps_per_iter: 64,
@@ -171,12 +166,7 @@ fn an_update_that_learnt_nothing_leaves_the_adaptive_lr_alone() {
     use ganglion_common::run::ppo::{LrSchedule, adapt_lr};
     let kind = EnvKind::Pr2;
     let env = kind.make();
-    let spec = PolicySpec {
-        kind: PolicyKind::Mlp,
-        k: 4,
-        head: HeadKind::Linear,
-        sharing: HeadSharing::PerJoint,
-    };
+    let spec = PolicySpec::of(PolicyKind::Mlp, 4);
     let policy = Policy::for_env(spec, &*env).expect("policy");
     let adaptive = PpoConfig {
         steps_per_iter: 64,
