@@ -35,6 +35,15 @@ pub struct LiveArgs {
     pub live_env: usize,
 }
 
+/// Whether `host` names this machine only: `localhost`, or a loopback IP address.
+pub fn is_loopback(host: &str) -> bool {
+    host == "localhost"
+        || host
+            .trim_matches(['[', ']'])
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
 /// `[ADDR:]PORT` as host and port.
 pub fn parse_addr(s: &str) -> anyhow::Result<(String, u16)> {
     let (host, port) = match s.rsplit_once(':') {
@@ -116,10 +125,18 @@ impl Live {
             "--live-env {g}: the run has {n_envs} envs (0..{n_envs})"
         );
         let (host, port) = parse_addr(addr)?;
+        if !is_loopback(&host) {
+            eprintln!(
+                "warning: --live {addr}: the live view is unauthenticated and unencrypted; anyone who can reach {host}:{port} can watch the run (it accepts nothing from its clients)"
+            );
+        }
         let ctx = Context::new();
         let channels = Channels::new(&ctx)?;
+        // Watch-only: no capability is advertised (no client publishing, parameters,
+        // services or assets), so nothing a client sends reaches the run.
         let server = WebSocketServer::new()
             .name("ganglion")
+            .capabilities(std::iter::empty::<foxglove::websocket::Capability>())
             .bind(host.clone(), port)
             .context(&ctx)
             .start_blocking()
@@ -417,5 +434,20 @@ fn lowest_priority() {
     unsafe {
         let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
         libc::setpriority(libc::PRIO_PROCESS, tid, 19);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_loopback;
+
+    #[test]
+    fn only_loopback_hosts_count_as_this_machine() {
+        for host in ["127.0.0.1", "127.1.2.3", "localhost", "::1", "[::1]"] {
+            assert!(is_loopback(host), "{host}");
+        }
+        for host in ["0.0.0.0", "10.0.0.2", "::", "example.org", "192.168.1.1"] {
+            assert!(!is_loopback(host), "{host}");
+        }
     }
 }

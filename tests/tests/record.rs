@@ -268,6 +268,15 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
     let j = last_json(&r);
     // At least the three iterations before the kill: 8 envs × 2 episodes each.
     assert!(j["episodes"].as_u64().is_some_and(|n| n >= 16), "{j}");
+    // Reading goes on, but a file without its end fails verification, naming what it lost.
+    let v = replay(&[&killed.display().to_string(), "--verify", "--json"]);
+    assert_eq!(v.status.code(), Some(2), "--verify passed a truncated file");
+    let cut = &last_json(&v)["truncated_files"];
+    assert_eq!(cut.as_array().map(Vec::len), Some(1), "{cut}");
+    assert_eq!(cut[0]["file"], killed.display().to_string());
+    assert!(cut[0]["lost_bytes"].as_u64().is_some(), "{cut}");
+    let err = String::from_utf8_lossy(&v.stderr);
+    assert!(err.contains("cut short"), "{err}");
     let repaired = dir.join("repaired.mcap");
     let out = replay(&[
         &killed.display().to_string(),
@@ -279,11 +288,21 @@ fn a_killed_actor_leaves_every_earlier_episode_readable_and_repairable() {
     assert_ok(&clean, "replay --verify of the repaired file");
     assert!(!String::from_utf8_lossy(&clean.stderr).contains("warning"));
     assert_eq!(last_json(&clean)["episodes"], j["episodes"]);
-    assert!(
-        mcap::Summary::read(&std::fs::read(&repaired).expect("copy"))
-            .expect("indexed")
-            .is_some()
+    assert_eq!(last_json(&clean)["truncated_files"], serde_json::json!([]));
+    let bytes = std::fs::read(&repaired).expect("copy");
+    assert!(mcap::Summary::read(&bytes).expect("indexed").is_some());
+    // A finished file copied only in part (its first 40 kB) fails too, even with no episode
+    // read.
+    let part = dir.join("part.mcap");
+    let at = 40_000.min(bytes.len() - 1);
+    std::fs::write(&part, &bytes[..at]).expect("cut copy");
+    let v = replay(&[&part.display().to_string(), "--verify", "--json"]);
+    assert_eq!(
+        v.status.code(),
+        Some(2),
+        "--verify passed a file cut at {at} bytes"
     );
+    assert!(last_json(&v)["truncated_files"][0]["lost_bytes"].is_u64());
     // Foxglove's reader recovers the same episodes from the truncated original.
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/read_mcap.py");
     let py = Command::new("python3")

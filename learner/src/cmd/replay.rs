@@ -305,8 +305,26 @@ fn recorded_robot(scans: &[FileScan]) -> anyhow::Result<Option<&'static RobotFil
         .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
+/// Each file cut short (no footer: a copy that stopped, a full disk, a writer that died), with
+/// what it lost.
+fn truncated_json(scans: &[FileScan]) -> Vec<serde_json::Value> {
+    scans
+        .iter()
+        .filter(|s| s.truncated)
+        .map(|s| {
+            json!({
+                "file": s.path.display().to_string(),
+                "lost_bytes": s.lost_bytes,
+                "incomplete_episodes": s.incomplete_episodes,
+                "incomplete_steps": s.incomplete_steps,
+            })
+        })
+        .collect()
+}
+
 /// Re-simulates each episode from its seed and actions; every observation and pose must match
-/// bit for bit, and no file may be damaged.
+/// bit for bit, no file may be damaged and none may be cut short: as `gzip -t` and
+/// `mcap doctor`, a file without its end fails.
 fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> anyhow::Result<()> {
     let mut mismatches = Vec::new();
     let mut poses = Vec::new();
@@ -341,7 +359,7 @@ fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> any
     if as_json {
         println!(
             "{}",
-            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches, "damage": damage_json(scans)})
+            json!({"episodes": episodes.len(), "steps": steps, "mismatches": mismatches, "damage": damage_json(scans), "truncated_files": truncated_json(scans)})
         );
     } else {
         for m in &mismatches {
@@ -379,6 +397,16 @@ fn verify(scans: &[FileScan], episodes: &[&EpisodeRecord], as_json: bool) -> any
             "{}: {} (the {} episodes read verify, but {damaged} file(s) are damaged)",
             s.path.display(),
             s.damage_report().unwrap_or_default(),
+            episodes.len()
+        );
+    }
+    if let Some(s) = scans.iter().find(|s| s.truncated) {
+        let cut = scans.iter().filter(|s| s.truncated).count();
+        anyhow::bail!(
+            "{}: cut short: it ends without its footer, {} bytes after its last complete record lost ({} incomplete episode(s)); the {} complete episodes read verify, but {cut} file(s) are truncated (`replay --repair OUT` writes a clean copy)",
+            s.path.display(),
+            s.lost_bytes,
+            s.incomplete_episodes,
             episodes.len()
         );
     }
