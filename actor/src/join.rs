@@ -1,19 +1,21 @@
-//! `ganglion-actor --connect tcp/HOST:PORT --actor-id K`: an actor on another host.
+//! `ganglion-actor --connect tls/HOST:PORT --tls DIR --actor-id K`: an actor on another host.
 //!
 //! It opens the join service, starts iceoryx2's Zenoh link towards the learner and waits up to
 //! [`wire::JOIN_TIMEOUT`] for the learner's [`wire::JoinInfo`] (its run id, `config.toml`, the
 //! slot's incarnation and a resumed start's cursors). Then it creates the run's services with
 //! our QoS and only then admits them to the link. Told to restart (a rollout of it was refused
-//! or lost for good), it starts over in-process as the next incarnation, since no learner on
-//! this host would start another.
+//! or lost for good), it starts over in-process as the next incarnation, whose envs the
+//! learner hands over, since no learner on this host would start another.
 
 use crate::{Actor, Exit, Restore};
 use ganglion_common::run::RunFile;
 use ganglion_common::signals;
-use ganglion_wire::{self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side};
+use ganglion_wire::{
+    self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side, TlsFiles,
+};
 use std::time::{Duration, Instant};
 
-pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
+pub fn run(at: &Endpoint, tls: Option<&TlsFiles>, slot: u32) -> anyhow::Result<Exit> {
     // One link per iceoryx2 domain: actors of one host must not share theirs.
     wire::use_own_domain(&format!("slot{slot}_"));
     // What dead actors of this host left in shared memory (no learner here cleans it).
@@ -23,7 +25,7 @@ pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
         "ganglion-actor {slot}: joining the learner at {at} (waiting up to {} s)",
         wire::JOIN_TIMEOUT.as_secs()
     );
-    let bridge = Bridge::start(at, Side::Connect, None, None)?;
+    let bridge = Bridge::start(at, Side::Connect, tls, None, None)?;
     let Some(join) = wait_for_join(&listener, at)? else {
         return Ok(Exit::Done);
     };
@@ -52,7 +54,7 @@ pub fn run(at: &Endpoint, slot: u32) -> anyhow::Result<Exit> {
             Exit::Restart => {
                 incarnation += 1;
                 eprintln!(
-                    "ganglion-actor {slot}: starting over as incarnation {incarnation}, with fresh envs"
+                    "ganglion-actor {slot}: starting over as incarnation {incarnation}, from the learner's cursors"
                 );
                 actor = Actor::new(&run, slot, incarnation, join.run_id.clone(), None, None)?;
                 link.restarted(incarnation);

@@ -6,9 +6,9 @@
 //! stop, when the learner's node dies or falls silent, or when its parent dies.
 //!
 //! With `train --spawn none` the learner starts no actors; start one per slot by hand with
-//! `ganglion-actor --run-dir D --actor-id K`. On another host, `train --listen tcp/ADDR:PORT`
-//! and `ganglion-actor --connect tcp/HOST:PORT --actor-id K` (`join.rs`): the actor needs no
-//! run folder, since it learns the run over iceoryx2's Zenoh link.
+//! `ganglion-actor --run-dir D --actor-id K`. On another host, `train --listen tls/ADDR:PORT`
+//! and `ganglion-actor --connect tls/HOST:PORT --tls DIR/actor-K --actor-id K` (`join.rs`):
+//! the actor needs no run folder, since it learns the run over iceoryx2's Zenoh link.
 
 mod join;
 
@@ -19,7 +19,7 @@ use ganglion_common::policy::Policy;
 use ganglion_common::run::{PipelineFile, RunFile, RunSection};
 use ganglion_common::signals;
 use ganglion_rollout::episode::{EnvCursor, EnvTracker};
-use ganglion_rollout::{EnvGroup, RolloutMut};
+use ganglion_rollout::{EnvGroup, RolloutMut, RolloutShape, Section};
 use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -33,16 +33,26 @@ use std::process::ExitCode;
 starts these itself. With `train --spawn none` it starts none and waits: run \
 `ganglion-actor --run-dir D --actor-id K` once per slot K in 0..N, in other terminals. A \
 hand-started actor for a slot whose actor died takes its place. On another host, \
-`ganglion-actor --connect tcp/HOST:PORT --actor-id K` joins a `train --listen tcp/ADDR:PORT`."
+`ganglion-actor --connect tls/HOST:PORT --tls DIR/actor-K --actor-id K` joins a \
+`train --listen tls/ADDR:PORT --tls DIR/learner`, with the certificates of \
+`ganglion-learner keys --out DIR`."
 )]
 struct Cli {
     /// The run folder of a running `ganglion-learner train` on this host.
     #[arg(long, required_unless_present = "connect", conflicts_with = "connect")]
     run_dir: Option<PathBuf>,
-    /// Join the learner of `train --listen` at tcp/HOST:PORT over the network (retrying for
-    /// 30 s, so it may start first); it sends the run's config and cursors.
-    #[arg(long, value_name = "tcp/HOST:PORT")]
+    /// Join the learner of `train --listen` at tls/HOST:PORT (with --tls) or tcp/HOST:PORT
+    /// over the network (retrying for 30 s, so it may start first); it sends the run's config
+    /// and cursors.
+    #[arg(long, value_name = "tls/HOST:PORT")]
     connect: Option<String>,
+    /// This actor's certificate folder for a tls/ --connect: DIR/actor-K of
+    /// `ganglion-learner keys --out DIR` (ca.pem, cert.pem, key.pem).
+    #[arg(long, value_name = "DIR", requires = "connect")]
+    tls: Option<PathBuf>,
+    /// Allow a plain tcp/ --connect off loopback: unencrypted and unauthenticated.
+    #[arg(long, requires = "connect")]
+    insecure_network: bool,
     /// This actor's slot, 0..actors; it steps global envs slot·E .. (slot+1)·E.
     #[arg(long)]
     actor_id: u32,
@@ -89,10 +99,16 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
             let at: wire::Endpoint = at
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--connect {e}"))?;
-            join::run(&at, cli.actor_id)
+            let tls = wire::TlsFiles::for_link(
+                &at,
+                "--connect",
+                cli.tls.as_deref(),
+                cli.insecure_network,
+            )?;
+            join::run(&at, tls.as_ref(), cli.actor_id)
         }
         (None, Some(dir)) => local(dir, cli.actor_id, cli.incarnation),
-        (None, None) => anyhow::bail!("give --run-dir D (this host) or --connect tcp/HOST:PORT"),
+        (None, None) => anyhow::bail!("give --run-dir D (this host) or --connect tls/HOST:PORT"),
     }
 }
 
@@ -137,14 +153,15 @@ impl Actor {
             Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("config.toml: {e}"))?;
         let e = run.envs_per_actor();
         let first_env = slot as usize * e;
-        let start = wire::env_start(incarnation, resume.is_some());
-        let mut group = match (start, resume) {
+        let restore = |cursors: &[EnvCursor]| {
+            EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)
+        };
+        let group = match (wire::env_start(incarnation, resume.is_some()), resume) {
             // The first actor of a resumed start puts its envs back where the checkpoint says.
             (wire::EnvStart::Restore, Some(Restore::Checkpoint(ck))) => {
                 let ck = checkpoint::load(ck, &policy.layout, policy.obs_dim)?;
                 let tracker = EnvTracker::load(&ck, run.envs, env.action_dim(), policy.obs_dim)?;
-                let cursors = &tracker.cursors[first_env..first_env + e];
-                EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+                Some(restore(&tracker.cursors[first_env..first_env + e])?)
             }
             (wire::EnvStart::Restore, Some(Restore::Cursors(all))) => {
                 let cursors = all.get(first_env..first_env + e).ok_or_else(|| {
@@ -154,18 +171,27 @@ impl Actor {
                         run.envs
                     )
                 })?;
-                EnvGroup::restore(kind, run.seed, first_env, cursors).map_err(anyhow::Error::msg)?
+                Some(restore(cursors)?)
             }
-            (wire::EnvStart::Fresh(restart), _) => {
-                EnvGroup::fresh(kind, run.seed, first_env, e, restart)
-            }
+            (wire::EnvStart::Fresh, _) => Some(EnvGroup::new(kind, run.seed, first_env, e)),
+            // A later actor of the slot: its envs come with the learner's handover.
+            (wire::EnvStart::Handover, _) => None,
             (wire::EnvStart::Restore, None) => anyhow::bail!("nothing to restore the envs from"),
         };
-        if let Some(dir) = record_dir
-            && let Some(rec) =
-                ganglion_record::for_run(run, dir, slot, incarnation, env.as_ref(), e)?
-        {
-            group.set_recorder(rec);
+        let recorder = match record_dir {
+            Some(dir) => ganglion_record::for_run(run, dir, slot, incarnation, env.as_ref(), e)?,
+            None => None,
+        };
+        let mut envs = Envs {
+            kind,
+            seed: run.seed,
+            n: e,
+            n_act: env.action_dim(),
+            group: None,
+            recorder,
+        };
+        if let Some(g) = group {
+            envs.set(g);
         }
         Ok(Actor {
             slot,
@@ -174,19 +200,50 @@ impl Actor {
             n_steps: run.steps_per_env,
             run_id,
             policy,
-            group,
+            envs,
         })
     }
 
     /// Floats in one of this actor's rollouts.
     pub fn rollout_len(&self) -> usize {
-        self.group.shape(self.n_steps).len()
+        self.shape().len()
+    }
+
+    fn shape(&self) -> RolloutShape {
+        RolloutShape {
+            n_envs: self.envs.n,
+            n_steps: self.n_steps,
+            obs_dim: self.policy.obs_dim,
+            n_act: self.envs.n_act,
+        }
+    }
+}
+
+/// The actor's envs: built at once, or (a later actor of the slot) from the learner's
+/// handover, with the recorder that waits for them.
+struct Envs {
+    kind: EnvSpec,
+    seed: u64,
+    n: usize,
+    n_act: usize,
+    group: Option<EnvGroup>,
+    recorder: Option<ganglion_record::Recorder>,
+}
+
+impl Envs {
+    fn set(&mut self, mut g: EnvGroup) {
+        if let Some(rec) = self.recorder.take() {
+            g.set_recorder(rec);
+        }
+        self.group = Some(g);
     }
 }
 
 impl Drop for Actor {
     fn drop(&mut self) {
-        if let Err(e) = self.group.finish_recording() {
+        if let Some(g) = &mut self.envs.group
+            && let Err(e) = g.finish_recording()
+        {
             eprintln!("ganglion-actor {}: recording: {e}", self.slot);
         }
     }
@@ -213,24 +270,26 @@ pub struct Actor {
     n_steps: usize,
     run_id: String,
     policy: Policy,
-    group: EnvGroup,
+    envs: Envs,
 }
 
 impl Actor {
     /// Collects a rollout for every newer weights version the link brings, until the learner
     /// says stop or restart.
     pub fn serve(&mut self, link: &mut wire::ActorLink) -> anyhow::Result<Exit> {
-        let shape = self.group.shape(self.n_steps);
+        let shape = self.shape();
         let tag = link.tag();
         let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
         let mut done_version: Option<u64> = None;
         let fault = FaultPoint::from_env(self.slot, self.incarnation)?;
         let mut sent: u32 = 0;
+        // Weights this actor cannot collect yet: it waits for its envs' handover.
+        let mut held: Option<wire::Weights> = None;
         loop {
             match link.wait()? {
                 wire::Heard::Restart => {
                     eprintln!(
-                        "ganglion-actor {}: the learner refused a rollout of this actor (incarnation {}), so its envs are ahead of the learner's; exiting for a fresh actor to take the slot",
+                        "ganglion-actor {}: the learner refused a rollout of this actor (incarnation {}); exiting for a new actor to take the slot from the learner's cursors",
                         self.slot, self.incarnation
                     );
                     return Ok(Exit::Restart);
@@ -239,12 +298,29 @@ impl Actor {
                 wire::Heard::Nothing if signals::stop_requested() => return Ok(Exit::Done),
                 wire::Heard::Nothing => {}
             }
-            let Some(sample) = link.newest_weights()? else {
+            if let Some(w) = link.newest_weights()? {
+                held = Some(w);
+            }
+            let Some(sample) = held.take() else {
                 continue;
             };
             let h = *sample.header();
             if done_version.is_some_and(|v| h.version <= v) {
                 continue;
+            }
+            if self.envs.group.is_none() {
+                let (first, n, a) = (self.first_env, self.envs.n, self.envs.n_act);
+                match link.handover(h.version, first, n, a)? {
+                    Some(cursors) => {
+                        let g = EnvGroup::restore(self.envs.kind, self.envs.seed, first, &cursors)
+                            .map_err(anyhow::Error::msg)?;
+                        self.envs.set(g);
+                    }
+                    None => {
+                        held = Some(sample);
+                        continue;
+                    }
+                }
             }
             let (params, norm) = match h.open(tag, n_params, n_norm, sample.payload()) {
                 Ok(x) => x,
@@ -256,11 +332,14 @@ impl Actor {
                     continue;
                 }
             };
+            let Some(group) = self.envs.group.as_mut() else {
+                continue;
+            };
             let mut out = link.loan_rollout()?;
             let view = RolloutMut::new(shape, out.payload_mut());
-            self.group
-                .collect_into(&self.policy, params, &norm, h.version, view);
+            group.collect_into(&self.policy, params, &norm, h.version, view);
             drop(sample);
+            fault.perturb(sent + 1, shape, out.payload_mut());
             let header = RolloutHeader::new(
                 tag,
                 self.slot,
@@ -287,7 +366,9 @@ impl Actor {
 /// Test-only faults, from `GANGLION_FAULT_ACTOR`: a comma-separated list of
 /// - `exit:SLOT:N`: the actor of slot SLOT exits (code 86, as a crash would) right after
 ///   sending its N-th rollout;
-/// - `delay:SLOT:N:MS`: the actor of slot SLOT waits MS milliseconds before sending its N-th.
+/// - `delay:SLOT:N:MS`: the actor of slot SLOT waits MS milliseconds before sending its N-th;
+/// - `reward:SLOT:N`: the actor of slot SLOT sends its N-th rollout with one reward (env 0's,
+///   at the middle step) 1 ulp off, as a lying or broken actor would (`--verify-rollouts`).
 ///
 /// Only the first actor of a slot at a learner start is affected, so its successor runs
 /// normally. Together they let a test kill an actor after its send while the learner still
@@ -296,6 +377,7 @@ impl Actor {
 struct FaultPoint {
     exit_after: Option<u32>,
     delay_before: Option<(u32, std::time::Duration)>,
+    reward_off: Option<u32>,
 }
 
 impl FaultPoint {
@@ -310,7 +392,7 @@ impl FaultPoint {
         for item in v.split(',') {
             let bad = || {
                 anyhow::anyhow!(
-                    "{}: `{item}` is not exit:SLOT:N or delay:SLOT:N:MS",
+                    "{}: `{item}` is not exit:SLOT:N, reward:SLOT:N or delay:SLOT:N:MS",
                     Self::VAR
                 )
             };
@@ -323,6 +405,7 @@ impl FaultPoint {
             let mine = first && parts.first() == Some(&slot);
             match (item.split(':').next(), parts.as_slice()) {
                 (Some("exit"), [_, n]) => f.exit_after = f.exit_after.or(mine.then_some(*n)),
+                (Some("reward"), [_, n]) => f.reward_off = f.reward_off.or(mine.then_some(*n)),
                 (Some("delay"), [_, n, ms]) if mine => {
                     f.delay_before = Some((*n, std::time::Duration::from_millis(u64::from(*ms))));
                 }
@@ -331,6 +414,18 @@ impl FaultPoint {
             }
         }
         Ok(f)
+    }
+
+    /// Rollout `n` (1-based), `payload` of `shape`, before it is sent.
+    fn perturb(&self, n: u32, shape: RolloutShape, payload: &mut [f32]) {
+        if self.reward_off == Some(n) {
+            let i = shape.offset(Section::Rewards) + shape.n_steps / 2;
+            payload[i] = f32::from_bits(payload[i].to_bits() ^ 1);
+            eprintln!(
+                "ganglion-actor: {} fault point: one reward of rollout {n} is 1 ulp off",
+                Self::VAR
+            );
+        }
     }
 
     /// Before rollout `n` (1-based) is sent.

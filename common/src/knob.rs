@@ -70,6 +70,12 @@ impl Shown for u64 {
     }
 }
 
+impl Shown for u32 {
+    fn shown(self) -> String {
+        self.to_string()
+    }
+}
+
 impl Shown for usize {
     fn shown(self) -> String {
         self.to_string()
@@ -242,6 +248,12 @@ pub mod cmd {
     pub const FLOATS: Range<usize> = Range::closed(1, 1 << 28);
     /// PPO iterations per mode (`bench train --iterations`).
     pub const ITERATIONS: Range<usize> = Range::closed(1, 100_000);
+    /// Actor certificate folders (`keys --actors`).
+    pub const KEY_ACTORS: Range<usize> = Range::closed(1, 4096);
+    /// The share of actors' rollouts the learner re-simulates (`train --verify-rollouts`).
+    pub const VERIFY_FRACTION: Range<f64> = Range::closed(0.0, 1.0);
+    /// Days a certificate is valid (`keys --days`).
+    pub const KEY_DAYS: Range<u32> = Range::closed(1, 36_500);
 }
 
 #[cfg(test)]

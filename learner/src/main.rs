@@ -11,7 +11,7 @@ use ganglion_common::run::RecordMode;
 use ganglion_common::run::ppo as config;
 use ganglion_experiment as experiment;
 use ganglion_learner::cli::{EnvArgs, PolicyArgs, parse_name, ranged};
-use ganglion_learner::cmd::{bench, describe, episode_hash as rollout, eval, replay};
+use ganglion_learner::cmd::{bench, describe, episode_hash as rollout, eval, keys, replay};
 use ganglion_learner::live;
 use ganglion_learner::train::{self, args as train_args, endpoints as net};
 use std::path::PathBuf;
@@ -143,6 +143,12 @@ enum Command {
     /// Read recordings: a summary per weights version, one episode's steps, bit-exact
     /// verification by re-simulation, or a repaired copy of a truncated or damaged file.
     Replay(replay::ReplayArgs),
+    /// Make the certificates of a run's mutual-TLS link: a CA, and one folder per role
+    /// (DIR/learner, DIR/actor-K) holding ca.pem, cert.pem and its own key.pem (mode 0600).
+    ///
+    /// `train --listen tls/ADDR:PORT --tls DIR/learner` admits only actors started with
+    /// `--tls DIR/actor-K` of the same CA; copy each actor's folder alone to its host.
+    Keys(keys::KeysArgs),
     /// Run the paper's sweep (every k × seed × {mlp, nervenet, individual --head mlp,
     /// individual}) through the normal pipeline, resumably, then write its report.
     Experiment(experiment::ExperimentArgs),
@@ -384,6 +390,7 @@ fn run(cli: Cli, matches: &ArgMatches) -> anyhow::Result<()> {
         Command::Report { dir: Some(dir), .. } => experiment::report(&dir),
         Command::Report { cross, .. } => experiment::cross_schedule(&cross),
         Command::Replay(a) => replay::run(a),
+        Command::Keys(a) => keys::run(a),
     }
 }
 

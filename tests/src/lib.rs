@@ -186,20 +186,26 @@ pub fn spawn_train(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Child {
         .expect("learner starts")
 }
 
-fn train_command(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Command {
+/// The learner's arguments of the tests' standard run: `train` on pr2 individual k=4, seed 5,
+/// with a JSON summary (the run folder follows).
+pub const TRAIN: [&str; 11] = [
+    "train",
+    "--env",
+    "pr2",
+    "--policy",
+    "individual",
+    "--feature-dim",
+    "4",
+    "--seed",
+    "5",
+    "--json",
+    "--run-dir",
+];
+
+/// [`TRAIN`] in `dir` under prefix `p`, then `extra`.
+pub fn train_command(p: &IoxPrefix, dir: &Path, extra: &[&str]) -> Command {
     let mut c = p.learner();
-    c.args([
-        "train",
-        "--env",
-        "pr2",
-        "--policy",
-        "individual",
-        "--feature-dim",
-        "4",
-    ])
-    .args(["--seed", "5", "--json", "--run-dir"])
-    .arg(dir)
-    .args(extra);
+    c.args(TRAIN).arg(dir).args(extra);
     c
 }
 

@@ -5,7 +5,7 @@
 use ganglion_rollout::RolloutShape;
 use ganglion_tests::{
     IoxPrefix, alive, assert_ok, checkpoint, metrics, same_tensors, signal, spawn_train, summary,
-    tmp, train, wait_children, wait_iterations, wait_until,
+    tmp, train, train_command, wait_children, wait_iterations, wait_until,
 };
 use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::Path;
@@ -53,9 +53,16 @@ fn two_actors_learn_the_same_bits_as_in_process() {
     );
 }
 
+/// A killed actor's successor gets its envs from the learner's cursors (the handover), so the
+/// run ends on the bits of an uninterrupted one.
 #[test]
-fn a_killed_actor_is_respawned_and_the_run_completes() {
+fn a_killed_actor_is_respawned_from_the_learners_cursors_and_the_bits_hold() {
     let p = IoxPrefix::new("kill_actor");
+    let want = checkpoint(&train(
+        &p,
+        &tmp("kill_actor_ref"),
+        &["--steps", "40960", "--actors", "0", "--envs", "8"],
+    ));
     let dir = tmp("kill_actor");
     let child = spawn_train(&p, &dir, &["--steps", "40960", "--actors", "2"]);
     let actors = wait_children(child.id(), 2);
@@ -72,10 +79,50 @@ fn a_killed_actor_is_respawned_and_the_run_completes() {
         "no respawn in the log: {err}"
     );
     assert!(
+        same_tensors(&want, &j.checkpoint),
+        "a killed actor changed the run's bits: {err}"
+    );
+    assert!(
         p.shm_entries().is_empty(),
         "left in /dev/shm: {:?}",
         p.shm_entries()
     );
+}
+
+/// `--verify-rollouts 1` re-simulates every rollout: one whose reward is 1 ulp off is refused,
+/// its actor restarts from the learner's cursors, and the run ends on a clean run's bits.
+#[test]
+fn a_reward_one_ulp_off_fails_verification_and_the_bits_hold() {
+    let p = IoxPrefix::new("verify");
+    let steps = ["--steps", "16384"];
+    let want = checkpoint(&train(
+        &p,
+        &tmp("verify_ref"),
+        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
+    ));
+    let dir = tmp("verify");
+    let mut c = train_command(
+        &p,
+        &dir,
+        &[
+            &steps[..],
+            &["--record", "none", "--actors", "2", "--envs-per-actor", "4"],
+        ]
+        .concat(),
+    );
+    c.args(["--verify-rollouts", "1"])
+        .env("GANGLION_FAULT_ACTOR", "reward:1:3");
+    let out = c.output().expect("learner runs");
+    assert_ok(&out, "train --verify-rollouts 1 with a perturbed reward");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("rollout 3 of actor 1 (incarnation 0, version 3) failed verification at env 4 step 128 (reward differs)"),
+        "the perturbed reward was not caught: {err}"
+    );
+    assert_eq!(err.matches("failed verification").count(), 1, "{err}");
+    let j = summary(&out);
+    assert_eq!((j.dropped_samples, j.respawns), (1, 1), "{j:?}");
+    assert!(same_tensors(&want, &j.checkpoint), "{err}");
 }
 
 #[test]

@@ -5,8 +5,8 @@
 //! namespaces joined by a veth pair.
 
 use ganglion_tests::{
-    IoxPrefix, Lines, assert_ok, bin, checkpoint, free_port, same_tensors, signal, spawn_train,
-    tmp, train, wait_iterations,
+    IoxPrefix, Lines, TRAIN, assert_ok, bin, checkpoint, free_port, same_tensors, signal,
+    spawn_train, tmp, train, wait_iterations,
 };
 use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
@@ -16,6 +16,22 @@ const STEPS: &str = "16384";
 /// `ganglion-actor --connect at --actor-id slot` under prefix `p`, wrapped in `wrap` (e.g.
 /// `ip netns exec NS`).
 fn actor(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, env: &[(&str, &str)]) -> Child {
+    actor_env(p, wrap, at, slot, &[], env)
+}
+
+/// As [`actor`], with more arguments (`--tls DIR`).
+fn actor_with(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, extra: &[&str]) -> Child {
+    actor_env(p, wrap, at, slot, extra, &[])
+}
+
+fn actor_env(
+    p: &IoxPrefix,
+    wrap: &[&str],
+    at: &str,
+    slot: usize,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Child {
     let bin = bin("ganglion-actor");
     let (prog, pre) = match wrap.split_first() {
         Some((w, rest)) => (w.to_string(), rest.to_vec()),
@@ -27,6 +43,7 @@ fn actor(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, env: &[(&str, &str
         c.arg(&bin);
     }
     c.args(["--connect", at, "--actor-id", &slot.to_string()])
+        .args(extra)
         .env("GANGLION_IOX_PREFIX", &p.0)
         .envs(env.iter().copied())
         .stdout(Stdio::piped())
@@ -115,22 +132,13 @@ fn a_lost_rollout_frame_is_requested_again_and_the_bits_hold() {
     let dir = tmp("remote-loss");
     let args = remote_args(&at);
     let mut c = pl.learner();
-    c.args([
-        "train",
-        "--env",
-        "pr2",
-        "--policy",
-        "individual",
-        "--feature-dim",
-        "4",
-    ])
-    .args(["--seed", "5", "--json", "--run-dir"])
-    .arg(&dir)
-    .args(&args)
-    // The learner's carrier drops the 3rd and 6th rollout frames it receives.
-    .env("GANGLION_FAULT_LINK", "drop:3,6")
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
+    c.args(TRAIN)
+        .arg(&dir)
+        .args(&args)
+        // The learner's carrier drops the 3rd and 6th rollout frames it receives.
+        .env("GANGLION_FAULT_LINK", "drop:3,6")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     let learner = c.spawn().expect("learner starts");
     let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &[], &at, k, &[])).collect();
     let out = finish(learner, "train --listen with dropped frames");
@@ -245,42 +253,130 @@ fn delay_proxy(ns: &str, listen: &str, target: &str, ms: u32) -> Child {
     c
 }
 
-/// The learner in one namespace, the actors in the other, reaching it through a proxy that
-/// delays every byte by 1 ms each way (a 2 ms round trip on top of the veth pair).
+/// `ganglion-learner keys --out dir --actors 2` plus `args`.
+fn keys(dir: &std::path::Path, args: &[&str]) {
+    let out = Command::new(bin("ganglion-learner"))
+        .args(["keys", "--actors", "2", "--out"])
+        .arg(dir)
+        .args(args)
+        .output()
+        .expect("keys runs");
+    assert_ok(&out, "ganglion-learner keys");
+}
+
+/// A certificate folder that trusts the run's CA (`ca`) but presents `cert` and `key`.
+fn rogue_folder(
+    dir: &std::path::Path,
+    ca: &std::path::Path,
+    cert: &std::path::Path,
+    key: &std::path::Path,
+) {
+    std::fs::create_dir_all(dir).expect("rogue folder");
+    for (from, to) in [(ca, "ca.pem"), (cert, "cert.pem"), (key, "key.pem")] {
+        std::fs::copy(from, dir.join(to)).expect("rogue file");
+    }
+}
+
+/// The learner in one namespace, the actors in the other, reaching it over mutual TLS through
+/// a proxy that delays every byte by 1 ms each way (a 2 ms round trip on top of the veth pair).
+/// Plain tcp/ on the veth address is refused first; two rogue actors, one self-signed and one
+/// with another run's certificate (both trusting the run's CA), try to join throughout and are
+/// refused at the handshake.
 #[test]
-fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
+fn learner_and_actors_in_two_network_namespaces_over_tls_learn_the_same_bits() {
     let want = reference("netns-ref");
     let ns = NetNs::new();
     let (pl, pa) = (IoxPrefix::new("netns-l"), IoxPrefix::new("netns-a"));
-    let at = "tcp/10.77.0.1:7447";
-    let proxy = delay_proxy(&ns.names[1], "127.0.0.1:7448", "10.77.0.1:7447", 1);
     let dir = tmp("remote-netns");
-    let learner = Command::new("ip")
-        .args(["netns", "exec", &ns.names[0]])
-        .arg(bin("ganglion-learner"))
-        .args([
-            "train",
-            "--env",
-            "pr2",
-            "--policy",
-            "individual",
-            "--feature-dim",
-            "4",
-        ])
-        .args(["--seed", "5", "--json", "--run-dir"])
-        .arg(&dir)
-        .args(remote_args(at))
-        .env("GANGLION_IOX_PREFIX", &pl.0)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+    let certs = dir.with_extension("keys");
+    let _ = std::fs::remove_dir_all(&certs);
+    let (run, other) = (certs.join("run"), certs.join("other"));
+    let other_ca_key = certs.join("other-ca.key");
+    keys(&run, &[]);
+    keys(
+        &other,
+        &["--ca-key", other_ca_key.to_str().expect("utf-8 path")],
+    );
+    let self_signed = certs.join("rogue-self");
+    rogue_folder(
+        &self_signed,
+        &run.join("ca.pem"),
+        &other.join("ca.pem"),
+        &other_ca_key,
+    );
+    let foreign = certs.join("rogue-other");
+    let other_actor = other.join("actor-0");
+    rogue_folder(
+        &foreign,
+        &run.join("ca.pem"),
+        &other_actor.join("cert.pem"),
+        &other_actor.join("key.pem"),
+    );
+    let in_ns0 = |extra: &[&str]| {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &ns.names[0]])
+            .arg(bin("ganglion-learner"))
+            .args(TRAIN)
+            .arg(&dir)
+            .args(extra)
+            .env("GANGLION_IOX_PREFIX", &pl.0)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        c
+    };
+    let plain = in_ns0(
+        &remote_args("tcp/10.77.0.1:7447")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    )
+    .output()
+    .expect("learner runs");
+    assert_eq!(
+        plain.status.code(),
+        Some(2),
+        "plain tcp/ off loopback: {}",
+        stderr(&plain)
+    );
+    assert!(
+        stderr(&plain).contains("--insecure-network"),
+        "{}",
+        stderr(&plain)
+    );
+    let proxy = delay_proxy(&ns.names[1], "127.0.0.1:7448", "10.77.0.1:7447", 1);
+    let mut args = remote_args("tls/10.77.0.1:7447");
+    args.extend(["--tls".into(), run.join("learner").display().to_string()]);
+    let mut learner = in_ns0(&args.iter().map(String::as_str).collect::<Vec<_>>())
         .spawn()
         .expect("learner starts");
+    let lines = Lines::of_stderr(&mut learner);
     let wrap = ["ip", "netns", "exec", &ns.names[1]];
-    let via = "tcp/127.0.0.1:7448";
-    let actors: Vec<Child> = (0..2).map(|k| actor(&pa, &wrap, via, k, &[])).collect();
-    let out = finish(learner, "train --listen in a network namespace");
+    let via = "tls/127.0.0.1:7448";
+    let tls_actor = |folder: &std::path::Path, slot: usize| {
+        let f = folder.display().to_string();
+        actor_with(&pa, &wrap, via, slot, &["--tls", &f])
+    };
+    let rogues = [tls_actor(&self_signed, 0), tls_actor(&foreign, 1)];
+    lines.wait_for("refused a link from", Duration::from_secs(30));
+    let actors: Vec<Child> = (0..2)
+        .map(|k| tls_actor(&run.join(format!("actor-{k}")), k))
+        .collect();
+    let out = learner.wait_with_output().expect("learner exits");
+    let log = lines.text();
+    assert!(
+        out.status.success(),
+        "train --listen tls/ in a network namespace: {log}"
+    );
     for (k, a) in actors.into_iter().enumerate() {
         finish(a, &format!("remote actor {k}"));
+    }
+    for (what, r) in ["self-signed", "another run's"].iter().zip(rogues) {
+        let out = r.wait_with_output().expect("rogue exits");
+        assert!(
+            !out.status.success(),
+            "the actor with a {what} certificate joined: {}",
+            stderr(&out)
+        );
     }
     signal(proxy.id(), libc::SIGTERM);
     let carried = proxy.wait_with_output().expect("proxy exits");
@@ -295,8 +391,8 @@ fn learner_and_actors_in_two_network_namespaces_learn_the_same_bits() {
         bytes("up") > 0 && bytes("down") > 0,
         "nothing crossed the proxy: {totals}"
     );
-    eprintln!("through the 1 ms proxy: {totals}");
-    assert!(same_tensors(&want, &checkpoint(&out)), "{}", stderr(&out));
+    eprintln!("through the 1 ms proxy over tls/: {totals}");
+    assert!(same_tensors(&want, &checkpoint(&out)), "{log}");
 }
 
 /// `bench ipc --link` runs its actor's end as a child in another iceoryx2 domain, so every

@@ -38,7 +38,7 @@ pub struct EnvTracker {
     /// Return of the episode in progress, per env.
     ret: Vec<f64>,
     /// The observation each env's last rollout ended on, where known: its next rollout must
-    /// begin there, bit for bit (`None` for envs that restarted since).
+    /// begin there, bit for bit (`None` before an env's first rollout).
     next_obs: Vec<Option<Vec<f32>>>,
     n_act: usize,
 }
@@ -77,15 +77,6 @@ impl EnvTracker {
                     .all(|(a, b)| a.to_bits() == b.to_bits());
             (!same).then_some(first_env + e)
         })
-    }
-
-    /// Envs `envs` restarted from scratch (their actor was respawned `restart` times).
-    pub fn restart(&mut self, envs: std::ops::Range<usize>, restart: u32) {
-        for e in envs {
-            self.cursors[e] = EnvCursor::fresh(restart);
-            self.ret[e] = 0.0;
-            self.next_obs[e] = None;
-        }
     }
 
     /// Advances every cursor through `r` and returns the (return, length) of every episode

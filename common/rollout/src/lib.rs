@@ -8,6 +8,8 @@
 //! write it straight into a loaned shared-memory sample and the learner can read it in place.
 
 pub mod episode;
+mod verify;
+pub use verify::{Differs, Mismatch};
 
 use crate::episode::EnvCursor;
 use ganglion_common::env::{Env, EnvSpec};
@@ -21,6 +23,8 @@ pub const STREAM_EPISODES: u64 = 1;
 pub const STREAM_ACTIONS: u64 = 2;
 pub const STREAM_LEARNER: u64 = 3;
 pub const STREAM_INIT: u64 = 4;
+/// Which rollouts the learner re-simulates (`--verify-rollouts`); no training stream.
+pub const STREAM_VERIFY: u64 = 5;
 
 /// Step flags, stored as small integers in the `flags` section (exact in f32).
 pub const FLAG_TERMINATED: u32 = 1;

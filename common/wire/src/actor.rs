@@ -55,6 +55,10 @@ impl RolloutLoan {
 /// The ports of the actor of one slot.
 pub struct ActorLink {
     weights: Subscriber<Ipc, [f32], WeightsHeader>,
+    handover: Subscriber<Ipc, [u8], super::HandoverHeader>,
+    slot: u32,
+    /// When this actor last asked for its handover.
+    asked_handover: Option<Instant>,
     rollouts: Publisher<Ipc, [f32], RolloutHeader>,
     listener: Listener<Ipc>,
     notifier: Notifier<Ipc>,
@@ -142,6 +146,10 @@ impl ActorLink {
             .subscriber_builder()
             .create()
             .map_err(iox("weights subscriber"))?;
+        let handover = super::handover::service(&node, run, slots)?
+            .subscriber_builder()
+            .create()
+            .map_err(iox("handover subscriber"))?;
         let deadline = BACKPRESSURE_TIMEOUT;
         let rollouts = super::rollouts(&node, run, slots)?
             .publisher_builder()
@@ -167,6 +175,9 @@ impl ActorLink {
             .map_err(iox("event notifier"))?;
         Ok(ActorLink {
             weights,
+            handover,
+            slot,
+            asked_handover: None,
             rollouts,
             listener,
             notifier,
@@ -234,6 +245,41 @@ impl ActorLink {
             return Err(WireError::LearnerGone(silent.as_secs_f64()));
         }
         Ok(Heard::Nothing)
+    }
+
+    /// The learner's cursors of this slot's `n_envs` envs (from `first_env`, `n_act` actions
+    /// per step) at the start of weights `version`, once it has handed them over; until then
+    /// it asks for them every [`super::handover::ASK_EVERY`].
+    pub fn handover(
+        &mut self,
+        version: u64,
+        first_env: usize,
+        n_envs: usize,
+        n_act: usize,
+    ) -> Result<Option<Vec<ganglion_rollout::episode::EnvCursor>>, WireError> {
+        let mut found = None;
+        while let Some(s) = self.handover.receive().map_err(iox("handover receive"))? {
+            let h = s.user_header();
+            if h.is_for(self.tag, self.slot, version, first_env, n_envs) {
+                match super::handover::decode(s.payload(), n_envs, n_act) {
+                    Ok(c) => found = Some(c),
+                    Err(e) => eprintln!(
+                        "ganglion-actor {}: dropped a handover of version {version}: {e}",
+                        self.slot
+                    ),
+                }
+            }
+        }
+        if found.is_none()
+            && self
+                .asked_handover
+                .is_none_or(|t| t.elapsed() >= super::handover::ASK_EVERY)
+        {
+            let ev = super::ev_handover(self.slot as usize);
+            let _ = self.notifier.notify_with_custom_event_id(ev);
+            self.asked_handover = Some(Instant::now());
+        }
+        Ok(found)
     }
 
     /// The newest weights received, if any arrived since the last call.

@@ -3,8 +3,8 @@
 
 use super::{
     ActorStatus, Announcement, Bridge, EV_HEARTBEAT, EV_STOP, EV_WANT_WEIGHTS, EV_WEIGHTS,
-    Endpoint, Ipc, JoinInfo, Limits, RolloutHeader, Side, TICK, WeightsHeader, WireError,
-    ev_resend, ev_restart, iox,
+    Endpoint, HandoverHeader, Ipc, JoinInfo, Limits, RolloutHeader, Side, TICK, WeightsHeader,
+    WireError, ev_resend, ev_restart, iox,
 };
 use ganglion_common::norm::Normaliser;
 use iceoryx2::port::listener::Listener;
@@ -26,6 +26,7 @@ pub struct LearnerLink {
     slots: usize,
     weights: Publisher<Ipc, [f32], WeightsHeader>,
     rollouts: Subscriber<Ipc, [f32], RolloutHeader>,
+    handover: Publisher<Ipc, [u8], HandoverHeader>,
     wake: Listener<Ipc>,
     notifier: Notifier<Ipc>,
     waitset: WaitSet<Ipc>,
@@ -59,6 +60,13 @@ impl LearnerLink {
             .subscriber_builder()
             .create()
             .map_err(iox("rollout subscriber"))?;
+        let handover = super::handover::service(&node, run, limits)?
+            .publisher_builder()
+            .initial_max_slice_len(4096)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(iox("handover publisher"))?;
         let wake = super::to_learner(&node, run, limits)?
             .listener_builder()
             .create()
@@ -78,7 +86,16 @@ impl LearnerLink {
                     .map_err(iox("status subscriber"))?;
                 let announcement = Announcement::new(&l.join);
                 let extra = announcement.extra(run);
-                let bridge = Bridge::start(&l.endpoint, Side::Listen, Some(run), Some(extra))?;
+                if l.endpoint.is_tls() {
+                    super::Refusals::install();
+                }
+                let bridge = Bridge::start(
+                    &l.endpoint,
+                    Side::Listen,
+                    l.tls.as_ref(),
+                    Some(run),
+                    Some(extra),
+                )?;
                 Some((bridge, announcement, status))
             }
         };
@@ -87,6 +104,7 @@ impl LearnerLink {
             slots,
             weights,
             rollouts,
+            handover,
             wake,
             notifier,
             waitset,
@@ -147,9 +165,8 @@ impl LearnerLink {
     }
 
     /// Waits up to `timeout` for an actor's event, then hands the current weights to
-    /// subscribers that connected since the last publish (late and respawned actors). True if
-    /// an actor asked for the current weights again ([`EV_WANT_WEIGHTS`]).
-    pub fn wait(&self, timeout: Duration) -> Result<bool, WireError> {
+    /// subscribers that connected since the last publish (late and respawned actors).
+    pub fn wait(&self, timeout: Duration) -> Result<Woke, WireError> {
         let _guard = self
             .waitset
             .attach_notification(&self.wake)
@@ -157,10 +174,39 @@ impl LearnerLink {
         let _ = self
             .waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
-        let mut want = false;
-        let _ = self.wake.try_wait(|ev| want |= ev.id == EV_WANT_WEIGHTS);
+        let mut woke = Woke::default();
+        let _ = self.wake.try_wait(|ev| {
+            woke.want_weights |= ev.id == EV_WANT_WEIGHTS;
+            if let Some(k) = super::handover_slot(ev.id, self.slots)
+                && !woke.handovers.contains(&k)
+            {
+                woke.handovers.push(k);
+            }
+        });
         let _ = self.weights.update_connections();
-        Ok(want)
+        let _ = self.handover.update_connections();
+        Ok(woke)
+    }
+
+    /// Hands the actor of `slot` the cursors of its envs (from `first_env`) at the start of
+    /// weights `version`.
+    pub fn hand_over(
+        &self,
+        slot: usize,
+        version: u64,
+        first_env: usize,
+        cursors: &[ganglion_rollout::episode::EnvCursor],
+    ) -> Result<(), WireError> {
+        let bytes = super::handover::encode(cursors);
+        let s = self
+            .handover
+            .loan_slice_uninit(bytes.len())
+            .map_err(iox("handover loan"))?;
+        let mut s = s.write_from_slice(&bytes);
+        *s.user_header_mut() =
+            HandoverHeader::new(self.tag, slot as u32, version, first_env, cursors.len());
+        s.send().map_err(iox("handover send"))?;
+        Ok(())
     }
 
     /// Hands every rollout received so far, header and payload, to `each`.
@@ -196,9 +242,20 @@ impl Drop for LearnerLink {
     }
 }
 
+/// What actors asked for while the learner waited.
+#[derive(Debug, Default)]
+pub struct Woke {
+    /// A remote actor asked for the current weights again.
+    pub want_weights: bool,
+    /// Slots whose new actor waits for its handover.
+    pub handovers: Vec<usize>,
+}
+
 /// What `--listen` needs: where to listen, and what joining actors learn.
 pub struct Listen {
     pub endpoint: Endpoint,
+    /// The learner's certificate folder (`tls/` endpoints).
+    pub tls: Option<super::TlsFiles>,
     pub join: JoinInfo,
 }
 

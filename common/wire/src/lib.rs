@@ -14,16 +14,20 @@
 //! heartbeat and the loan and send of samples, so the binaries never touch iceoryx2.
 
 mod actor;
+mod handover;
 mod header;
 mod join;
 mod learner;
 mod remote;
+mod tls;
 
 pub use actor::{ActorLink, Heard, RolloutLoan, Weights};
+pub use handover::{HandoverHeader, ev_handover, handover_slot};
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
 pub use join::{ACTOR_SILENCE, ActorStatus, Announcement, JoinInfo, JoinListener};
-pub use learner::{ActorControl, LearnerLink, Listen, STOP_REPEAT};
+pub use learner::{ActorControl, LearnerLink, Listen, STOP_REPEAT, Woke};
 pub use remote::{Bridge, Endpoint, Extra, JOIN, JOIN_TIMEOUT, Limits, Side};
+pub use tls::{Refusal, RefusalLog, Refusals, TlsFiles};
 
 /// Loans a weights sample, writes `params` and `norm` into it and sends it.
 pub fn send_weights(
@@ -60,21 +64,23 @@ pub const INCARNATIONS_PER_START: u32 = 1 << 16;
 pub enum EnvStart {
     /// The first actor of a resumed start: the envs the checkpoint describes.
     Restore,
-    /// Fresh episodes whose streams are keyed by this restart id (0: a run's very first actor,
-    /// the same streams as in-process; otherwise the incarnation itself, unique in the run).
-    Fresh(u32),
+    /// The first actor of a fresh start: each env's first episode (the in-process streams).
+    Fresh,
+    /// Any later actor of the slot: the envs the learner's cursors describe, which it hands
+    /// over when asked (`handover.rs`), so a restart changes no bit of the run.
+    Handover,
 }
 
 pub fn env_start(incarnation: u32, resumed: bool) -> EnvStart {
     match (incarnation.is_multiple_of(INCARNATIONS_PER_START), resumed) {
         (true, true) => EnvStart::Restore,
-        (true, false) => EnvStart::Fresh(0),
-        (false, _) => EnvStart::Fresh(incarnation),
+        (true, false) => EnvStart::Fresh,
+        (false, _) => EnvStart::Handover,
     }
 }
 
 /// Bumped whenever a header or payload layout changes.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 pub const WEIGHTS_MAGIC: u64 = u64::from_le_bytes(*b"GNGLWGT1");
 pub const ROLLOUT_MAGIC: u64 = u64::from_le_bytes(*b"GNGLROL1");
 
@@ -126,6 +132,9 @@ pub enum WireError {
     Link { what: String, detail: String },
     #[error("the learner is gone (no heartbeat for {0:.1} s)")]
     LearnerGone(f64),
+    /// A link the security rules refuse (see [`TlsFiles::for_link`]), as one line.
+    #[error("{0}")]
+    Insecure(String),
 }
 
 /// Starts thread `name` running `body`, and waits until `body` reports through its sender that

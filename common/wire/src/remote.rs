@@ -5,10 +5,12 @@
 //! the link opens ours instead of mirroring the other side's with default settings; the link's
 //! own ports (a publisher and a subscriber, or a notifier and a listener, per service and link)
 //! are counted in the services' limits ([`Limits::linked`]). The link's filter admits only the
-//! run's services and [`JOIN`]. The learner listens on a TCP endpoint and each actor connects
-//! to it; Zenoh's multicast scouting is off, so nothing else on the network joins a run.
+//! run's services and [`JOIN`]. The learner listens on an endpoint and each actor connects to
+//! it; Zenoh's multicast scouting is off. Over `tls/` both sides present a certificate of the
+//! run's CA ([`TlsFiles`]), so nothing without one joins; plain `tcp/` is for loopback, or
+//! needs `--insecure-network`.
 
-use super::{WireError, iox};
+use super::{TlsFiles, WireError, iox};
 use iceoryx2::service::service_name::ServiceName;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
@@ -30,7 +32,7 @@ const DISCOVER_EVERY: Duration = Duration::from_millis(100);
 /// The longest the link thread sleeps before it moves local samples on.
 const PROPAGATE_EVERY: Duration = Duration::from_millis(2);
 
-/// `tcp/HOST:PORT`, checked.
+/// `tcp/HOST:PORT` or `tls/HOST:PORT`, checked.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Endpoint(String);
 
@@ -38,10 +40,11 @@ impl std::str::FromStr for Endpoint {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, String> {
-        let bad = |why: &str| format!("`{s}` is not tcp/HOST:PORT: {why}");
+        let bad = |why: &str| format!("`{s}` is not tls/HOST:PORT or tcp/HOST:PORT: {why}");
         let rest = s
             .strip_prefix("tcp/")
-            .ok_or_else(|| bad("it must start with tcp/"))?;
+            .or_else(|| s.strip_prefix("tls/"))
+            .ok_or_else(|| bad("it must start with tls/ or tcp/"))?;
         let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad("no :PORT"))?;
         if host.is_empty() {
             return Err(bad("no HOST"));
@@ -50,6 +53,28 @@ impl std::str::FromStr for Endpoint {
             Ok(p) if p > 0 => Ok(Endpoint(s.to_string())),
             _ => Err(bad("PORT must be 1-65535")),
         }
+    }
+}
+
+impl Endpoint {
+    /// Whether the link is Zenoh's TLS transport (mutual TLS with `--tls`).
+    pub fn is_tls(&self) -> bool {
+        self.0.starts_with("tls/")
+    }
+
+    /// The HOST of `proto/HOST:PORT`, without an IPv6 address's brackets.
+    pub fn host(&self) -> &str {
+        let rest = &self.0[4..];
+        let host = rest.rsplit_once(':').map_or(rest, |(h, _)| h);
+        host.trim_start_matches('[').trim_end_matches(']')
+    }
+
+    /// Whether HOST is this machine only: `localhost`, 127.0.0.0/8 or ::1.
+    pub fn is_loopback(&self) -> bool {
+        let h = self.host();
+        h == "localhost"
+            || h.parse::<std::net::IpAddr>()
+                .is_ok_and(|ip| ip.is_loopback())
     }
 }
 
@@ -93,7 +118,11 @@ impl From<usize> for Limits {
     }
 }
 
-fn zenoh_config(endpoint: &Endpoint, side: Side) -> Result<zenoh::Config, WireError> {
+fn zenoh_config(
+    endpoint: &Endpoint,
+    side: Side,
+    tls: Option<&TlsFiles>,
+) -> Result<zenoh::Config, WireError> {
     let bad = |e: Box<dyn std::error::Error + Send + Sync>| WireError::Link {
         what: format!("zenoh config for {endpoint}"),
         detail: e.to_string(),
@@ -105,6 +134,22 @@ fn zenoh_config(endpoint: &Endpoint, side: Side) -> Result<zenoh::Config, WireEr
     // Actors reach the learner alone (gossip would connect them to each other).
     c.insert_json5("scouting/gossip/enabled", "false")
         .map_err(bad)?;
+    match (endpoint.is_tls(), tls) {
+        (true, Some(t)) => t.apply(&mut c, side == Side::Listen)?,
+        (true, None) => {
+            return Err(WireError::Link {
+                what: endpoint.to_string(),
+                detail: "a tls/ link needs --tls DIR (make it with `ganglion-learner keys`)".into(),
+            });
+        }
+        (false, Some(t)) => {
+            return Err(WireError::Link {
+                what: format!("--tls {}", t.dir().display()),
+                detail: format!("{endpoint} is plain tcp/: use tls/ with certificates"),
+            });
+        }
+        (false, None) => {}
+    }
     match side {
         Side::Listen => {
             c.insert_json5("mode", "\"peer\"").map_err(bad)?;
@@ -159,20 +204,23 @@ pub struct Bridge {
 }
 
 impl Bridge {
-    /// Opens a Zenoh session at `endpoint` and starts linking the services `run` (if known yet)
-    /// and [`JOIN`]. `extra` runs in the thread too.
+    /// Opens a Zenoh session at `endpoint` (with this side's certificates for `tls/`) and
+    /// starts linking the services `run` (if known yet) and [`JOIN`]. `extra` runs in the
+    /// thread too.
     pub fn start(
         endpoint: &Endpoint,
         side: Side,
+        tls: Option<&TlsFiles>,
         run: Option<&str>,
         extra: Option<Extra>,
     ) -> Result<Self, WireError> {
         let scope = Scope(Arc::new(Mutex::new(run.map(str::to_string))));
         let gate = Arc::new(Mutex::new(()));
         let quit = Arc::new(AtomicBool::new(false));
-        let zcfg = zenoh_config(endpoint, side)?;
+        let zcfg = zenoh_config(endpoint, side, tls)?;
         let t = LinkThread {
             scope: scope.clone(),
+            tls: endpoint.is_tls(),
             gate: gate.clone(),
             quit: quit.clone(),
             name: format!(
@@ -221,6 +269,7 @@ impl Drop for Bridge {
 
 struct LinkThread {
     scope: Scope,
+    tls: bool,
     gate: Arc<Mutex<()>>,
     quit: Arc<AtomicBool>,
     name: String,
@@ -238,7 +287,7 @@ impl LinkThread {
             let extra = extra.map(|e| e()).transpose()?;
             let cfg = super::config()?;
             let node = super::node_in(&self.name, &cfg)?;
-            let carrier = open_carrier(&zcfg, &self.quit)?;
+            let carrier = open_carrier(&zcfg, self.tls, &self.quit)?;
             let carrier = FaultyCarrier {
                 inner: carrier,
                 fault: self.fault.clone(),
@@ -277,7 +326,11 @@ impl LinkThread {
 
 /// The Zenoh session. A client retries every [`RETRY_EVERY`] for [`JOIN_TIMEOUT`], so an actor
 /// may start before its learner listens.
-fn open_carrier(zcfg: &zenoh::Config, quit: &AtomicBool) -> Result<ZenohCarrier, WireError> {
+fn open_carrier(
+    zcfg: &zenoh::Config,
+    tls: bool,
+    quit: &AtomicBool,
+) -> Result<ZenohCarrier, WireError> {
     let t0 = Instant::now();
     loop {
         match ZenohCarrier::create(zcfg.clone()) {
@@ -286,8 +339,13 @@ fn open_carrier(zcfg: &zenoh::Config, quit: &AtomicBool) -> Result<ZenohCarrier,
                 return Err(WireError::Link {
                     what: "zenoh session".into(),
                     detail: format!(
-                        "{e:?} (nothing answered within {} s)",
-                        JOIN_TIMEOUT.as_secs()
+                        "{e:?} (nothing answered within {} s{})",
+                        JOIN_TIMEOUT.as_secs(),
+                        if tls {
+                            "; over tls/ the learner also refuses an actor whose certificate the run's CA did not sign"
+                        } else {
+                            ""
+                        }
                     ),
                 });
             }

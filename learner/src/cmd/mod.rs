@@ -4,5 +4,6 @@ pub mod bench;
 pub mod describe;
 pub mod episode_hash;
 pub mod eval;
+pub mod keys;
 pub mod replay;
 pub mod transfer;

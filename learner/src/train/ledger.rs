@@ -117,7 +117,8 @@ impl Ledger {
         if follows && got[slot] {
             return Err(Refused::dropped(Reject::Duplicate(version)));
         }
-        if follows && let Some(env) = tracker.discontinuity(first, shape, payload) {
+        // A new incarnation's envs begin at the learner's cursors too (the handover).
+        if let Some(env) = tracker.discontinuity(first, shape, payload) {
             return Err(Refused::restart(Reject::Discontinuity(env)));
         }
         // A newer incarnation than we spawned: an actor started by hand took the slot.

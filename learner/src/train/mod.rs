@@ -8,10 +8,11 @@ pub mod pipeline;
 pub mod ppo;
 pub mod progress;
 pub mod supervisor;
+pub mod verify;
 pub mod watch;
 
 use crate::train::args::TrainArgs;
-use crate::train::pipeline::{Batch, Halt, Pipeline, PipelineArgs};
+use crate::train::pipeline::{Halt, Pipeline, PipelineArgs};
 use crate::train::progress::Progress;
 use anyhow::Context;
 use ganglion_common::checkpoint::{self, Meta};
@@ -24,7 +25,7 @@ use ganglion_common::run::ppo::{LrSchedule, PpoConfig, adapt_lr};
 use ganglion_common::run::{self, RunFile};
 use ganglion_common::signals;
 use ganglion_rollout::episode::EnvTracker;
-use ganglion_rollout::{EnvGroup, RolloutShape, collect_all};
+use ganglion_rollout::{EnvGroup, Rollout, RolloutShape, collect_all};
 use ganglion_wire as wire;
 use ppo::LearnerState;
 use std::path::PathBuf;
@@ -68,7 +69,7 @@ impl Collector {
         shape: RolloutShape,
         tracker: &EnvTracker,
         progress: &Progress,
-    ) -> Result<Batch, Halt> {
+    ) -> Result<Rollout, Halt> {
         let Weights {
             version,
             policy,
@@ -76,10 +77,14 @@ impl Collector {
             norm,
         } = w;
         match self {
-            Collector::InProcess(groups) => Ok(Batch {
-                rollout: collect_all(groups, policy, params, norm, version, shape.n_steps),
-                restarted: Vec::new(),
-            }),
+            Collector::InProcess(groups) => Ok(collect_all(
+                groups,
+                policy,
+                params,
+                norm,
+                version,
+                shape.n_steps,
+            )),
             Collector::Actors(p) => p.collect(version, params, norm, shape, tracker, &mut |l| {
                 progress.println(l)
             }),
@@ -106,6 +111,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             "the sweep that started this run is gone"
         );
     }
+    let opening = crate::train::endpoints::Opening::of(&args.net)?;
     let mut s = if args.resume {
         resume(&args)?
     } else {
@@ -147,18 +153,20 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Collector::InProcess(groups)
     } else {
         let resumed = s.resumed_from.is_some();
-        let listen = crate::train::endpoints::listen(&args.net, || wire::JoinInfo {
-            run_id: run_id.clone(),
-            config: s.config_text.clone(),
-            start: s.start,
-            resumed,
-            incarnations: vec![first_incarnation; r.actors],
-            cursors: if resumed {
-                s.tracker.cursors.clone()
-            } else {
-                Vec::new()
-            },
-        })?;
+        let listen = opening.map(|o| {
+            o.listen(wire::JoinInfo {
+                run_id: run_id.clone(),
+                config: s.config_text.clone(),
+                start: s.start,
+                resumed,
+                incarnations: vec![first_incarnation; r.actors],
+                cursors: if resumed {
+                    s.tracker.cursors.clone()
+                } else {
+                    Vec::new()
+                },
+            })
+        });
         let p = Pipeline::start(
             PipelineArgs {
                 run_dir: s.dir.clone(),
@@ -168,13 +176,22 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 spawn: args.spawn,
                 first_incarnation,
                 listen,
+                verifier: crate::train::verify::Verifier::new(
+                    s.env_spec,
+                    r.seed,
+                    args.net.verify_fraction(),
+                ),
             },
             s.policy.num_params(),
             s.policy.obs_dim,
         )?;
         if let Some(at) = &args.net.listen {
+            let tls = match args.net.tls {
+                Some(_) => " --tls DIR/actor-K",
+                None => "",
+            };
             eprintln!(
-                "listening on {at}: actors on other hosts join with `ganglion-actor --connect {at} --actor-id K`, K in 0..{}",
+                "listening on {at}: actors on other hosts join with `ganglion-actor --connect {at}{tls} --actor-id K`, K in 0..{}",
                 r.actors
             );
         } else if !args.spawn {
@@ -248,12 +265,8 @@ fn train_loop(
             }
             Err(Halt::Failed(e)) => return Err(e),
         };
-        for (envs, restart) in &batch.restarted {
-            s.tracker.restart(envs.clone(), *restart);
-            s.state.ret_acc[envs.clone()].fill(0.0);
-        }
         let t1 = Instant::now();
-        let stats = ppo::update(&s.policy, &s.cfg, &mut s.state, &batch.rollout, &norm, lr);
+        let stats = ppo::update(&s.policy, &s.cfg, &mut s.state, &batch, &norm, lr);
         if s.cfg.schedule() == LrSchedule::Adaptive {
             s.state.lr = adapt_lr(lr, stats.kl_batch, s.cfg.target_kl);
         }
@@ -265,8 +278,8 @@ fn train_loop(
                 stats.skipped
             ));
         }
-        let view = live.map(|l| (l, l.frame(&s.tracker, &batch.rollout, it)));
-        let episodes = s.tracker.track(&batch.rollout);
+        let view = live.map(|l| (l, l.frame(&s.tracker, &batch, it)));
+        let episodes = s.tracker.track(&batch);
         let (mean_ret, mean_len) = mean_episode(&episodes);
         if !episodes.is_empty() {
             last_return = mean_ret;

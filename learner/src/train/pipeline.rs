@@ -6,13 +6,13 @@
 
 use crate::train::ledger::{Ledger, Refused};
 use crate::train::supervisor::{self, Event, Launch, Supervisor};
+use crate::train::verify::Verifier;
 use crate::train::watch::{SlotView, Watch};
 use ganglion_common::norm::Normaliser;
 use ganglion_common::signals;
 use ganglion_rollout::episode::EnvTracker;
 use ganglion_rollout::{Rollout, RolloutShape};
 use ganglion_wire::{self as wire, LearnerLink, RolloutHeader, WeightsHeader};
-use std::ops::Range;
 use std::path::PathBuf;
 
 /// Why collection stopped without a batch.
@@ -24,13 +24,6 @@ pub enum Halt {
     Failed(#[from] anyhow::Error),
 }
 
-/// A batch, and the env ranges whose actor restarted since the last batch with the restart
-/// count of the new actor.
-pub struct Batch {
-    pub rollout: Rollout,
-    pub restarted: Vec<(Range<usize>, u32)>,
-}
-
 pub struct PipelineArgs {
     pub run_dir: PathBuf,
     pub run_id: String,
@@ -40,6 +33,8 @@ pub struct PipelineArgs {
     pub first_incarnation: u32,
     /// `--listen`: where remote actors join, and what they learn.
     pub listen: Option<wire::Listen>,
+    /// `--verify-rollouts`: re-simulates a sample of the actors' rollouts.
+    pub verifier: Option<Verifier>,
 }
 
 pub struct Pipeline {
@@ -56,6 +51,9 @@ struct Book {
     ledger: Ledger,
     dropped: u64,
     respawns: u64,
+    /// Links refused at the TLS handshake (`tls/` only), logged per peer, rate-limited.
+    refusals: wire::RefusalLog,
+    verifier: Option<Verifier>,
 }
 
 impl Pipeline {
@@ -92,6 +90,8 @@ impl Pipeline {
                 ledger: Ledger::new(link.tag(), a.slots, a.envs_per_actor, a.first_incarnation),
                 dropped: 0,
                 respawns: 0,
+                refusals: wire::RefusalLog::default(),
+                verifier: a.verifier,
             },
             watch,
             link,
@@ -123,7 +123,7 @@ impl Pipeline {
         shape: RolloutShape,
         tracker: &EnvTracker,
         log: &mut dyn FnMut(&str),
-    ) -> Result<Batch, Halt> {
+    ) -> Result<Rollout, Halt> {
         let (link, book, watch) = (&self.link, &mut self.book, &mut self.watch);
         link.publish_weights(version, params, norm)
             .map_err(anyhow::Error::from)?;
@@ -131,10 +131,7 @@ impl Pipeline {
             version,
             shape: shape.with_envs(book.ledger.envs_per_actor),
             got: vec![false; book.ledger.slots],
-            batch: Batch {
-                rollout: Rollout::zeros(shape),
-                restarted: Vec::new(),
-            },
+            batch: Rollout::zeros(shape),
         };
         let mut waited = std::time::Instant::now();
         let mut republished = waited;
@@ -147,8 +144,14 @@ impl Pipeline {
                 ));
                 waited = std::time::Instant::now();
             }
-            let want = link.wait(wire::TICK).map_err(anyhow::Error::from)?;
-            if want && republished.elapsed() > wire::TICK {
+            let woke = link.wait(wire::TICK).map_err(anyhow::Error::from)?;
+            let e = book.ledger.envs_per_actor;
+            for k in woke.handovers {
+                let envs = k * e..(k + 1) * e;
+                link.hand_over(k, version, envs.start, &tracker.cursors[envs])
+                    .map_err(anyhow::Error::from)?;
+            }
+            if woke.want_weights && republished.elapsed() > wire::TICK {
                 // A remote actor joined or lost the weights on the way: send them again.
                 link.publish_weights(version, params, norm)
                     .map_err(anyhow::Error::from)?;
@@ -160,6 +163,10 @@ impl Pipeline {
             book.supervision(log)?;
             if let Some(w) = watch.as_mut() {
                 book.watch(w, link, &round, log)?;
+                let now = std::time::Instant::now();
+                for line in book.refusals.lines(wire::Refusals::drain(), now) {
+                    log(&line);
+                }
             }
             link.receive_rollouts(|h, payload| {
                 book.take(link, &mut round, h, payload, tracker, log);
@@ -181,7 +188,7 @@ struct Round {
     /// One slot's rollout shape.
     shape: RolloutShape,
     got: Vec<bool>,
-    batch: Batch,
+    batch: Rollout,
 }
 
 impl Book {
@@ -202,26 +209,31 @@ impl Book {
             .accept(h, version, round.shape, payload, &round.got, tracker)
         {
             Ok(slot) => {
+                let first = slot * self.ledger.envs_per_actor;
+                let envs = first..first + self.ledger.envs_per_actor;
+                if let Some(v) = self.verifier.as_mut()
+                    && v.draws(slot, version)
+                    && let Err(m) = v.check(&tracker.cursors[envs], round.shape, payload, first)
+                {
+                    self.dropped += 1;
+                    link.tell_restart(slot);
+                    log(&format!(
+                        "rollout {} of actor {slot} (incarnation {}, version {version}) failed verification at env {} step {} ({}): refused, and the actor is told to restart from the learner's cursors",
+                        h.seq + 1,
+                        h.incarnation,
+                        m.env,
+                        m.step,
+                        m.what
+                    ));
+                    return;
+                }
                 if round.got[slot] {
                     log(&format!(
-                        "actor {slot}'s new incarnation {} sent version {version} too: its rollout replaces its predecessor's, whose envs are gone",
+                        "actor {slot}'s new incarnation {} sent version {version} too: its rollout replaces its predecessor's",
                         h.incarnation
                     ));
                 }
-                let first = slot * self.ledger.envs_per_actor;
-                let batch = &mut round.batch;
-                batch.rollout.place(first, round.shape, payload);
-                let envs = first..first + self.ledger.envs_per_actor;
-                // A rollout of a newer incarnation may replace one already placed.
-                batch.restarted.retain(|(r, _)| *r != envs);
-                if h.seq == 0 && self.ledger.used[slot] != h.incarnation {
-                    // Another actor took the slot: its envs started as `env_start` says.
-                    let restart = match wire::env_start(h.incarnation, false) {
-                        wire::EnvStart::Fresh(r) => r,
-                        wire::EnvStart::Restore => 0,
-                    };
-                    batch.restarted.push((envs, restart));
-                }
+                round.batch.place(first, round.shape, payload);
                 self.ledger.follow(slot, h.incarnation);
                 round.got[slot] = true;
             }
