@@ -212,6 +212,10 @@ pub struct TrainSummary {
     pub respawns: u64,
     /// Rollout samples refused by their checks.
     pub dropped_samples: u64,
+    /// `--verify-rollouts`: rollouts re-simulated, those refused, and the learner's seconds
+    /// spent on it.
+    #[serde(default)]
+    pub verification: Verification,
     /// Stopped by Ctrl-C or SIGTERM before its last iteration.
     pub interrupted: bool,
     pub run_dir: PathBuf,
@@ -221,6 +225,14 @@ pub struct TrainSummary {
     /// summaries of binaries from before it was reported.
     #[serde(default = "unknown")]
     pub revision: String,
+}
+
+/// What `train --verify-rollouts` did in one learner start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    pub checked: u64,
+    pub failed: u64,
+    pub seconds: f64,
 }
 
 fn unknown() -> String {
@@ -419,6 +431,7 @@ mod tests {
             actors: 0,
             respawns: 0,
             dropped_samples: 0,
+            verification: Verification::default(),
             interrupted: false,
             run_dir: "runs/a".into(),
             checkpoint: "runs/a/checkpoints/ckpt-000002.safetensors".into(),

@@ -222,6 +222,7 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
             actors: 2,
             respawns: 0,
             dropped_samples: 0,
+            verification: Default::default(),
             interrupted: false,
             run_dir: format!("work/{name}").into(),
             checkpoint: format!("work/{name}/checkpoints/ckpt-000489.safetensors").into(),

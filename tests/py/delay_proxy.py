@@ -9,6 +9,9 @@ the proxy adds latency without limiting throughput.
 
 It prints `listening` once bound, and on SIGTERM or SIGINT one JSON line with the bytes it
 carried each way (`up`: towards the target, `down`: back) and the connections it accepted.
+SIGUSR1 partitions the network for PARTITION_S seconds: nothing is forwarded either way, and
+what arrives meanwhile is held and delivered after it, in order, as TCP delivers what it
+retransmits once a partition heals.
 """
 
 import asyncio
@@ -17,7 +20,10 @@ import signal
 import sys
 import time
 
-TOTALS = {"up": 0, "down": 0, "connections": 0}
+TOTALS = {"up": 0, "down": 0, "connections": 0, "partitions": 0}
+PARTITION_S = 5.0
+# Until when (time.monotonic()) nothing is forwarded.
+PAUSED_UNTIL = [0.0]
 
 
 async def pump(reader, writer, delay, key):
@@ -31,6 +37,8 @@ async def pump(reader, writer, delay, key):
             wait = due - time.monotonic()
             if wait > 0:
                 await asyncio.sleep(wait)
+            while time.monotonic() < PAUSED_UNTIL[0]:
+                await asyncio.sleep(0.01)
             writer.write(chunk)
             await writer.drain()
         writer.close()
@@ -78,6 +86,12 @@ async def main():
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
+
+    def partition():
+        TOTALS["partitions"] += 1
+        PAUSED_UNTIL[0] = time.monotonic() + PARTITION_S
+
+    loop.add_signal_handler(signal.SIGUSR1, partition)
     print("listening", flush=True)
     await stop.wait()
     server.close()

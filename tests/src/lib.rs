@@ -3,6 +3,8 @@
 //! `cargo test --workspace` builds the `ganglion-learner` and `ganglion-actor` binaries next to
 //! this crate's test executables, in the same target profile folder; [`bin`] finds them there.
 
+pub mod remote;
+
 use ganglion_common::metrics::{self, MetricsRow, TrainSummary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

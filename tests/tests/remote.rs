@@ -4,95 +4,15 @@
 //! carry anything between them and the link must; one test puts them in two network
 //! namespaces joined by a veth pair.
 
+use ganglion_tests::remote::{
+    NetNs, actor, actor_with, delay_proxy, finish, reference, remote_args, stderr,
+};
 use ganglion_tests::{
     IoxPrefix, Lines, TRAIN, assert_ok, bin, checkpoint, free_port, same_tensors, signal,
-    spawn_train, tmp, train, wait_iterations,
+    spawn_train, tmp, wait_iterations,
 };
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-const STEPS: &str = "16384";
-
-/// `ganglion-actor --connect at --actor-id slot` under prefix `p`, wrapped in `wrap` (e.g.
-/// `ip netns exec NS`).
-fn actor(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, env: &[(&str, &str)]) -> Child {
-    actor_env(p, wrap, at, slot, &[], env)
-}
-
-/// As [`actor`], with more arguments (`--tls DIR`).
-fn actor_with(p: &IoxPrefix, wrap: &[&str], at: &str, slot: usize, extra: &[&str]) -> Child {
-    actor_env(p, wrap, at, slot, extra, &[])
-}
-
-fn actor_env(
-    p: &IoxPrefix,
-    wrap: &[&str],
-    at: &str,
-    slot: usize,
-    extra: &[&str],
-    env: &[(&str, &str)],
-) -> Child {
-    let bin = bin("ganglion-actor");
-    let (prog, pre) = match wrap.split_first() {
-        Some((w, rest)) => (w.to_string(), rest.to_vec()),
-        None => (bin.display().to_string(), Vec::new()),
-    };
-    let mut c = Command::new(prog);
-    c.args(pre);
-    if !wrap.is_empty() {
-        c.arg(&bin);
-    }
-    c.args(["--connect", at, "--actor-id", &slot.to_string()])
-        .args(extra)
-        .env("GANGLION_IOX_PREFIX", &p.0)
-        .envs(env.iter().copied())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("actor starts")
-}
-
-fn remote_args(at: &str) -> Vec<String> {
-    [
-        "--steps",
-        STEPS,
-        "--actors",
-        "2",
-        "--envs-per-actor",
-        "4",
-        "--spawn",
-        "none",
-        "--record",
-        "none",
-        "--listen",
-        at,
-    ]
-    .map(String::from)
-    .to_vec()
-}
-
-/// The in-process reference: the same 8 envs, collected in the learner.
-fn reference(tag: &str) -> std::path::PathBuf {
-    let p = IoxPrefix::new(tag);
-    let out = train(
-        &p,
-        &tmp(tag),
-        &[
-            "--steps", STEPS, "--actors", "0", "--envs", "8", "--record", "none",
-        ],
-    );
-    checkpoint(&out)
-}
-
-fn finish(child: Child, what: &str) -> Output {
-    let out = child.wait_with_output().expect("process exits");
-    assert_ok(&out, what);
-    out
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 #[test]
 fn remote_actors_in_another_domain_learn_the_same_bits_as_in_process() {
@@ -186,73 +106,6 @@ fn a_killed_remote_actor_is_replaced_by_one_that_joins_and_the_run_finishes() {
     }
 }
 
-/// Two network namespaces joined by a veth pair, removed on drop.
-struct NetNs {
-    names: [String; 2],
-}
-
-impl NetNs {
-    fn new() -> Self {
-        let id = std::process::id() % 10000;
-        let names = [format!("gl{id}a"), format!("gl{id}b")];
-        let (va, vb) = (format!("vgl{id}a"), format!("vgl{id}b"));
-        let sh = |cmd: &str| {
-            let st = Command::new("sh")
-                .args(["-c", cmd])
-                .status()
-                .expect("sh runs");
-            assert!(
-                st.success(),
-                "`{cmd}` failed: network namespaces need root and iproute2"
-            );
-        };
-        for n in &names {
-            let _ = Command::new("ip").args(["netns", "del", n]).status();
-            sh(&format!("ip netns add {n} && ip -n {n} link set lo up"));
-        }
-        sh(&format!(
-            "ip link add {va} netns {} type veth peer name {vb} netns {}",
-            names[0], names[1]
-        ));
-        sh(&format!(
-            "ip -n {0} addr add 10.77.0.1/24 dev {va} && ip -n {0} link set {va} up",
-            names[0]
-        ));
-        sh(&format!(
-            "ip -n {0} addr add 10.77.0.2/24 dev {vb} && ip -n {0} link set {vb} up",
-            names[1]
-        ));
-        NetNs { names }
-    }
-}
-
-impl Drop for NetNs {
-    fn drop(&mut self) {
-        for n in &self.names {
-            let _ = Command::new("ip").args(["netns", "del", n]).status();
-        }
-    }
-}
-
-/// `tests/py/delay_proxy.py` in namespace `ns`: listens on `listen`, forwards to `target`,
-/// delaying each direction by `ms`.
-fn delay_proxy(ns: &str, listen: &str, target: &str, ms: u32) -> Child {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/delay_proxy.py");
-    let mut c = Command::new("ip")
-        .args(["netns", "exec", ns, "python3", script, listen, target])
-        .arg(ms.to_string())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python3 runs the delay proxy");
-    let mut line = String::new();
-    let out = c.stdout.as_mut().expect("proxy stdout");
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(out), &mut line)
-        .expect("proxy output");
-    assert_eq!(line.trim(), "listening", "the delay proxy did not start");
-    c
-}
-
 /// `ganglion-learner keys --out dir --actors 2` plus `args`.
 fn keys(dir: &std::path::Path, args: &[&str]) {
     let out = Command::new(bin("ganglion-learner"))
@@ -343,7 +196,7 @@ fn learner_and_actors_in_two_network_namespaces_over_tls_learn_the_same_bits() {
         "{}",
         stderr(&plain)
     );
-    let proxy = delay_proxy(&ns.names[1], "127.0.0.1:7448", "10.77.0.1:7447", 1);
+    let proxy = delay_proxy(Some(&ns.names[1]), "127.0.0.1:7448", "10.77.0.1:7447", 1);
     let mut args = remote_args("tls/10.77.0.1:7447");
     args.extend(["--tls".into(), run.join("learner").display().to_string()]);
     let mut learner = in_ns0(&args.iter().map(String::as_str).collect::<Vec<_>>())

@@ -132,6 +132,15 @@ impl ActorLink {
         }
     }
 
+    /// A remote actor back in the run after losing its learner, as `incarnation`: nothing
+    /// sent yet, and the learner's first beat may take as long as a join's.
+    pub fn rejoined(&mut self, incarnation: u32) {
+        self.restarted(incarnation);
+        self.heard_once = false;
+        self.last_heard = Instant::now();
+        self.asked_handover = None;
+    }
+
     fn open_with(
         run: &str,
         slot: u32,

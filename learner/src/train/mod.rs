@@ -334,10 +334,19 @@ fn train_loop(
     }
     let wall = start.elapsed().as_secs_f64();
     let sps = steps_per_s(s.state.step - step0, wall);
-    let (dropped, respawns) = match collector {
-        Collector::InProcess(_) => (0, 0),
-        Collector::Actors(p) => (p.dropped(), p.respawns()),
+    let (dropped, respawns, verification) = match collector {
+        Collector::InProcess(_) => (0, 0, Default::default()),
+        Collector::Actors(p) => (p.dropped(), p.respawns(), p.verification()),
     };
+    if verification.checked > 0 {
+        eprintln!(
+            "verified {} rollouts by re-simulation ({} refused) in {:.2} s, {:.1} % of this start's {wall:.1} s",
+            verification.checked,
+            verification.failed,
+            verification.seconds,
+            100.0 * verification.seconds / wall.max(1e-9)
+        );
+    }
     let summary = TrainSummary {
         steps: s.state.step,
         iterations: s.state.iteration,
@@ -348,6 +357,7 @@ fn train_loop(
         actors: r.actors,
         respawns,
         dropped_samples: dropped,
+        verification,
         interrupted,
         run_dir: s.dir.clone(),
         checkpoint: last_ckpt.clone(),

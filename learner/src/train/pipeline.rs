@@ -108,6 +108,20 @@ impl Pipeline {
         self.book.dropped
     }
 
+    /// What `--verify-rollouts` did so far.
+    pub fn verification(&self) -> ganglion_common::metrics::Verification {
+        self.book
+            .verifier
+            .as_ref()
+            .map_or_else(Default::default, |v| {
+                ganglion_common::metrics::Verification {
+                    checked: v.checked,
+                    failed: v.failed,
+                    seconds: v.spent.as_secs_f64(),
+                }
+            })
+    }
+
     /// Actors respawned so far.
     pub fn respawns(&self) -> u64 {
         self.book.respawns
