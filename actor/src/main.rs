@@ -119,7 +119,13 @@ fn local(dir: &Path, slot: u32, incarnation: Option<u32>) -> anyhow::Result<Exit
     let incarnation = incarnation.unwrap_or_else(clock_incarnation);
     let resume = pipe.resume_from.as_deref().map(Restore::Checkpoint);
     let mut actor = Actor::new(&run, slot, incarnation, pipe.run_id, resume, Some(dir))?;
-    let mut link = wire::ActorLink::open(&actor.run_id, slot, run.actors, actor.rollout_len())?;
+    let mut link = wire::ActorLink::open(
+        &actor.run_id,
+        slot,
+        run.actors,
+        actor.rollout_len(),
+        incarnation,
+    )?;
     actor.serve(&mut link)
 }
 
@@ -349,7 +355,12 @@ impl Actor {
                 shape,
             );
             fault.before_send(sent + 1);
-            let reached = link.send_rollout(out, header)?;
+            let reached = if fault.loses(sent + 1) {
+                link.lose_rollout(out, header);
+                1
+            } else {
+                link.send_rollout(out, header)?
+            };
             sent += 1;
             fault.after_send(sent);
             if reached == 0 {
@@ -368,7 +379,9 @@ impl Actor {
 ///   sending its N-th rollout;
 /// - `delay:SLOT:N:MS`: the actor of slot SLOT waits MS milliseconds before sending its N-th;
 /// - `reward:SLOT:N`: the actor of slot SLOT sends its N-th rollout with one reward (env 0's,
-///   at the middle step) 1 ulp off, as a lying or broken actor would (`--verify-rollouts`).
+///   at the middle step) 1 ulp off, as a lying or broken actor would (`--verify-rollouts`);
+/// - `lose:SLOT:N`: the actor of slot SLOT loses its N-th rollout in shared memory: it counts
+///   it as sent (and keeps it) but never sends it.
 ///
 /// Only the first actor of a slot at a learner start is affected, so its successor runs
 /// normally. Together they let a test kill an actor after its send while the learner still
@@ -378,6 +391,7 @@ struct FaultPoint {
     exit_after: Option<u32>,
     delay_before: Option<(u32, std::time::Duration)>,
     reward_off: Option<u32>,
+    lose: Option<u32>,
 }
 
 impl FaultPoint {
@@ -392,7 +406,7 @@ impl FaultPoint {
         for item in v.split(',') {
             let bad = || {
                 anyhow::anyhow!(
-                    "{}: `{item}` is not exit:SLOT:N, reward:SLOT:N or delay:SLOT:N:MS",
+                    "{}: `{item}` is not exit:SLOT:N, reward:SLOT:N, lose:SLOT:N or delay:SLOT:N:MS",
                     Self::VAR
                 )
             };
@@ -406,6 +420,7 @@ impl FaultPoint {
             match (item.split(':').next(), parts.as_slice()) {
                 (Some("exit"), [_, n]) => f.exit_after = f.exit_after.or(mine.then_some(*n)),
                 (Some("reward"), [_, n]) => f.reward_off = f.reward_off.or(mine.then_some(*n)),
+                (Some("lose"), [_, n]) => f.lose = f.lose.or(mine.then_some(*n)),
                 (Some("delay"), [_, n, ms]) if mine => {
                     f.delay_before = Some((*n, std::time::Duration::from_millis(u64::from(*ms))));
                 }
@@ -426,6 +441,18 @@ impl FaultPoint {
                 Self::VAR
             );
         }
+    }
+
+    /// Whether rollout `n` (1-based) is lost instead of sent.
+    fn loses(&self, n: u32) -> bool {
+        let lost = self.lose == Some(n);
+        if lost {
+            eprintln!(
+                "ganglion-actor: {} fault point: rollout {n} lost in shared memory",
+                Self::VAR
+            );
+        }
+        lost
     }
 
     /// Before rollout `n` (1-based) is sent.

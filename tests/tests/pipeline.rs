@@ -125,6 +125,38 @@ fn a_reward_one_ulp_off_fails_verification_and_the_bits_hold() {
     assert!(same_tensors(&want, &j.checkpoint), "{err}");
 }
 
+/// A local actor's rollout lost in shared memory (its actor counts it as sent) is asked for
+/// again, as a remote one's is, and the run keeps its bits.
+#[test]
+fn a_rollout_lost_in_shared_memory_is_asked_for_again_and_the_bits_hold() {
+    let p = IoxPrefix::new("lost");
+    let steps = ["--steps", "16384"];
+    let want = checkpoint(&train(
+        &p,
+        &tmp("lost_ref"),
+        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
+    ));
+    let dir = tmp("lost");
+    let mut c = train_command(
+        &p,
+        &dir,
+        &[
+            &steps[..],
+            &["--record", "none", "--actors", "2", "--envs-per-actor", "4"],
+        ]
+        .concat(),
+    );
+    c.env("GANGLION_FAULT_ACTOR", "lose:0:3");
+    let out = c.output().expect("learner runs");
+    assert_ok(&out, "train with a rollout lost in shared memory");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("re-requested rollout 2 of actor 0"),
+        "the lost rollout was not asked for again: {err}"
+    );
+    assert!(same_tensors(&want, &checkpoint(&out)), "{err}");
+}
+
 #[test]
 fn a_killed_learner_takes_its_actors_along() {
     let p = IoxPrefix::new("kill_learner");

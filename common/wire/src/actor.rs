@@ -69,12 +69,14 @@ pub struct ActorLink {
     rollout_len: usize,
     last_heard: Instant,
     heard_once: bool,
+    /// Reached over the link (an actor on another host).
+    linked: bool,
     remote: Option<Remote>,
     _node: Node<Ipc>,
 }
 
-/// An actor on another host: its status beat, its last rollout (sent again when it is lost),
-/// and when it last asked for weights.
+/// An actor's status beat, its last rollout (sent again when the learner says it is lost),
+/// and (on another host) when it last asked for weights.
 struct Remote {
     cell: Arc<StatusCell>,
     _beat: StatusBeat,
@@ -91,9 +93,17 @@ const ASK_AFTER: Duration = Duration::from_millis(500);
 
 impl ActorLink {
     /// Opens the services of run `run` (with `slots` actor slots) as the actor of `slot`,
-    /// whose rollouts are `rollout_len` floats.
-    pub fn open(run: &str, slot: u32, slots: usize, rollout_len: usize) -> Result<Self, WireError> {
-        Self::open_with(run, slot, Limits::from(slots), rollout_len)
+    /// whose rollouts are `rollout_len` floats, as `incarnation`; a thread beats its status.
+    pub fn open(
+        run: &str,
+        slot: u32,
+        slots: usize,
+        rollout_len: usize,
+        incarnation: u32,
+    ) -> Result<Self, WireError> {
+        let mut link = Self::open_with(run, slot, Limits::from(slots), rollout_len)?;
+        link.beat(run, slot, Limits::from(slots), incarnation)?;
+        Ok(link)
     }
 
     /// As [`ActorLink::open`] for an actor that reached the run over the link, as
@@ -107,19 +117,33 @@ impl ActorLink {
     ) -> Result<Self, WireError> {
         let limits = Limits::linked(slots);
         let mut link = Self::open_with(run, slot, limits, rollout_len)?;
+        link.linked = true;
+        link.beat(run, slot, limits, incarnation)?;
+        Ok(link)
+    }
+
+    /// Starts the status beat of this actor as `incarnation`; it keeps its last rollout, to
+    /// send again when the learner asks.
+    fn beat(
+        &mut self,
+        run: &str,
+        slot: u32,
+        limits: Limits,
+        incarnation: u32,
+    ) -> Result<(), WireError> {
         let cell = Arc::new(StatusCell::default());
         cell.incarnation.store(incarnation, Ordering::SeqCst);
         let beat = StatusBeat::start(run, slot, limits, cell.clone())?;
-        link.remote = Some(Remote {
+        self.remote = Some(Remote {
             cell,
             _beat: beat,
             last: None,
-            resend_id: ev_resend(slot as usize, slots),
+            resend_id: ev_resend(slot as usize, limits.slots),
             done: None,
             waiting_since: Instant::now(),
             asked: Instant::now() - ASK_AFTER,
         });
-        Ok(link)
+        Ok(())
     }
 
     /// A remote actor starts over as `incarnation` (told to restart): nothing sent yet.
@@ -197,6 +221,7 @@ impl ActorLink {
             rollout_len,
             last_heard: Instant::now(),
             heard_once: false,
+            linked: false,
             remote: None,
             _node: node,
         })
@@ -245,7 +270,7 @@ impl ActorLink {
         }
         let silent = self.last_heard.elapsed();
         // Over the link, the first beat comes once the link has found the learner's services.
-        let limit = if self.remote.is_some() && !self.heard_once {
+        let limit = if self.linked && !self.heard_once {
             JOIN_TIMEOUT
         } else {
             LEARNER_SILENCE
@@ -307,7 +332,8 @@ impl ActorLink {
 
     /// A remote actor that has waited [`ASK_AFTER`] for newer weights asks for them again.
     fn ask_for_weights(&mut self) {
-        if let Some(r) = &mut self.remote
+        if self.linked
+            && let Some(r) = &mut self.remote
             && r.waiting_since.elapsed() > ASK_AFTER
             && r.asked.elapsed() > ASK_AFTER
         {
@@ -343,6 +369,18 @@ impl ActorLink {
             .loan_slice(self.rollout_len)
             .map_err(iox("rollout loan"))?;
         Ok(RolloutLoan(s))
+    }
+
+    /// Test-only (`GANGLION_FAULT_ACTOR=lose:SLOT:N`): everything [`ActorLink::send_rollout`]
+    /// does but the send, as if the sample were lost in shared memory.
+    pub fn lose_rollout(&mut self, loan: RolloutLoan, header: RolloutHeader) {
+        if let Some(r) = &mut self.remote {
+            r.last = Some((header, loan.0.payload().to_vec()));
+            r.done = Some(header.version);
+            r.waiting_since = Instant::now();
+            r.cell.version.store(header.version, Ordering::SeqCst);
+            r.cell.sent.store(header.seq + 1, Ordering::SeqCst);
+        }
     }
 
     /// Sends a filled rollout with its header and wakes the learner. Returns how many

@@ -22,7 +22,9 @@ use std::time::Duration;
 /// learner's QoS; the ports are dropped before their node.
 pub struct LearnerLink {
     /// The link to other hosts (`--listen`), and what it announces to joining actors.
-    remote: Option<(Bridge, Announcement, Subscriber<Ipc, ActorStatus, ()>)>,
+    remote: Option<(Bridge, Announcement)>,
+    /// Every actor's status beats (what it sent), local and remote.
+    status: Subscriber<Ipc, ActorStatus, ()>,
     slots: usize,
     weights: Publisher<Ipc, [f32], WeightsHeader>,
     rollouts: Subscriber<Ipc, [f32], RolloutHeader>,
@@ -77,13 +79,13 @@ impl LearnerLink {
             .map_err(iox("event notifier"))?;
         let waitset = super::waitset()?;
         let heartbeat = Heartbeat::start(run, limits)?;
+        let status = super::join::status(&node, run, limits)?
+            .subscriber_builder()
+            .create()
+            .map_err(iox("status subscriber"))?;
         let remote = match listen {
             None => None,
             Some(l) => {
-                let status = super::join::status(&node, run, limits)?
-                    .subscriber_builder()
-                    .create()
-                    .map_err(iox("status subscriber"))?;
                 let announcement = Announcement::new(&l.join);
                 let extra = announcement.extra(run);
                 if l.endpoint.is_tls() {
@@ -96,11 +98,12 @@ impl LearnerLink {
                     Some(run),
                     Some(extra),
                 )?;
-                Some((bridge, announcement, status))
+                Some((bridge, announcement))
             }
         };
         Ok(LearnerLink {
             remote,
+            status,
             slots,
             weights,
             rollouts,
@@ -119,12 +122,9 @@ impl LearnerLink {
         self.remote.is_some()
     }
 
-    /// Hands every status beat of a remote actor received so far to `each`.
+    /// Hands every status beat of an actor received so far to `each`.
     pub fn receive_statuses(&self, mut each: impl FnMut(&ActorStatus)) -> Result<(), WireError> {
-        let Some((_, _, status)) = &self.remote else {
-            return Ok(());
-        };
-        while let Some(s) = status.receive().map_err(iox("status receive"))? {
+        while let Some(s) = self.status.receive().map_err(iox("status receive"))? {
             if s.payload().run_tag == self.tag {
                 each(s.payload());
             }
@@ -141,7 +141,7 @@ impl LearnerLink {
 
     /// What joining actors learn from now on.
     pub fn announce(&self, join: &JoinInfo) {
-        if let Some((_, a, _)) = &self.remote {
+        if let Some((_, a)) = &self.remote {
             a.update(join);
         }
     }

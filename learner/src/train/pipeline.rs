@@ -40,8 +40,8 @@ pub struct PipelineArgs {
 pub struct Pipeline {
     // The supervisor (in `book`) stops its actors before the link's heartbeat ends.
     book: Book,
-    /// Remote actors' status beats (with `--listen`).
-    watch: Option<Watch>,
+    /// The actors' status beats: lost rollouts, and remote actors' liveness.
+    watch: Watch,
     link: LearnerLink,
 }
 
@@ -65,7 +65,7 @@ impl Pipeline {
             );
         }
         let run = &a.run_id;
-        let watch = a.listen.as_ref().map(|l| Watch::new(l.join.clone()));
+        let watch = Watch::new(a.slots, a.listen.as_ref().map(|l| l.join.clone()));
         let link = LearnerLink::open(
             run,
             a.slots,
@@ -175,12 +175,10 @@ impl Pipeline {
                 return Err(Halt::Interrupted);
             }
             book.supervision(log)?;
-            if let Some(w) = watch.as_mut() {
-                book.watch(w, link, &round, log)?;
-                let now = std::time::Instant::now();
-                for line in book.refusals.lines(wire::Refusals::drain(), now) {
-                    log(&line);
-                }
+            book.watch(watch, link, &round, log)?;
+            let now = std::time::Instant::now();
+            for line in book.refusals.lines(wire::Refusals::drain(), now) {
+                log(&line);
             }
             link.receive_rollouts(|h, payload| {
                 book.take(link, &mut round, h, payload, tracker, log);

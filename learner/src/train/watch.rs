@@ -1,7 +1,8 @@
-//! The learner's watch over remote actors (`train --listen`), from their status beats:
-//! liveness across hosts, each slot's next incarnation for actors that join, and rollouts an
-//! actor says it sent that never arrived (the carrier drops frames when its inbox is full),
-//! which are asked for again, and after [`RESEND_TRIES`] asks the actor is told to restart.
+//! The learner's watch over its actors, from their status beats: rollouts an actor says it
+//! sent that never arrived (the carrier drops frames when its inbox is full; a sample can be
+//! lost in shared memory), which are asked for again, and after [`RESEND_TRIES`] asks the
+//! actor is told to restart. For remote actors (`train --listen`) also liveness across hosts
+//! and each slot's next incarnation for actors that join.
 
 use ganglion_wire::{ACTOR_SILENCE, ActorStatus, JoinInfo, LearnerLink};
 use std::time::{Duration, Instant};
@@ -30,7 +31,8 @@ struct Seen {
 }
 
 pub struct Watch {
-    join: JoinInfo,
+    /// What joining actors learn (remote actors only).
+    join: Option<JoinInfo>,
     seen: Vec<Option<Seen>>,
     /// Per slot: when the missing rollout was last asked for, and how often.
     asked: Vec<Option<(Instant, u32)>>,
@@ -62,8 +64,9 @@ pub struct Findings {
 }
 
 impl Watch {
-    pub fn new(join: JoinInfo) -> Self {
-        let n = join.incarnations.len();
+    /// The watch over `slots` actors; `join` for remote ones.
+    pub fn new(slots: usize, join: Option<JoinInfo>) -> Self {
+        let n = slots;
         Watch {
             join,
             seen: vec![None; n],
@@ -103,13 +106,19 @@ impl Watch {
                 silent: false,
             });
             let next = s.incarnation.saturating_add(1);
-            if self.join.incarnations[k] < next {
-                self.join.incarnations[k] = next;
+            if let Some(j) = self.join.as_mut()
+                && j.incarnations.get(k).is_some_and(|&i| i < next)
+            {
+                j.incarnations[k] = next;
                 announce = true;
             }
         }
+        let Some(join) = &self.join else {
+            // Local actors: the supervisor sees them die.
+            return Ok(found);
+        };
         if announce {
-            link.announce(&self.join);
+            link.announce(join);
         }
         for (k, seen) in self.seen.iter_mut().enumerate() {
             if let Some(p) = seen
@@ -214,14 +223,15 @@ mod tests {
     use super::*;
 
     fn watch(slots: usize) -> Watch {
-        Watch::new(JoinInfo {
+        let join = JoinInfo {
             run_id: "r".into(),
             config: String::new(),
             start: 0,
             resumed: false,
             incarnations: vec![0; slots],
             cursors: Vec::new(),
-        })
+        };
+        Watch::new(slots, Some(join))
     }
 
     /// Slot 0's actor (incarnation 2) says it sent `sent` rollouts, the last of version 7,
