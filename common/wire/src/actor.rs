@@ -69,6 +69,8 @@ pub struct ActorLink {
     rollout_len: usize,
     last_heard: Instant,
     heard_once: bool,
+    /// Since when new weights were announced (their event) without the sample yet.
+    overtaken: Option<Instant>,
     /// Reached over the link (an actor on another host).
     linked: bool,
     remote: Option<Remote>,
@@ -221,6 +223,7 @@ impl ActorLink {
             rollout_len,
             last_heard: Instant::now(),
             heard_once: false,
+            overtaken: None,
             linked: false,
             remote: None,
             _node: node,
@@ -240,6 +243,11 @@ impl ActorLink {
             .attach_notification(&self.listener)
             .map_err(iox("waitset"))?;
         let (mut stop, mut restart, mut heard, mut resend) = (false, false, false, false);
+        let mut weights = false;
+        let timeout = match self.overtaken {
+            Some(t) if t.elapsed() < super::OVERTAKEN_FOR => super::OVERTAKEN_POLL,
+            _ => TICK,
+        };
         let resend_id = self.remote.as_ref().map(|r| r.resend_id);
         let _ = self.waitset.wait_and_process_once_with_timeout(
             |_| {
@@ -247,13 +255,17 @@ impl ActorLink {
                     heard = true;
                     stop |= ev.id == EV_STOP;
                     restart |= ev.id == self.restart_id;
+                    weights |= ev.id == super::EV_WEIGHTS;
                     resend |= Some(ev.id) == resend_id;
                 });
                 CallbackProgression::Continue
             },
-            TICK,
+            timeout,
         );
         drop(guard);
+        if weights && self.overtaken.is_none() {
+            self.overtaken = Some(Instant::now());
+        }
         if heard {
             self.last_heard = Instant::now();
             self.heard_once = true;
@@ -321,6 +333,9 @@ impl ActorLink {
         let mut newest = None;
         while let Some(s) = self.weights.receive().map_err(iox("weights receive"))? {
             newest = Some(s);
+        }
+        if newest.is_some() {
+            self.overtaken = None;
         }
         if let (Some(r), Some(s)) = (&mut self.remote, &newest)
             && r.done.is_none_or(|d| s.user_header().version > d)

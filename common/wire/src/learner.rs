@@ -177,6 +177,7 @@ impl LearnerLink {
         let mut woke = Woke::default();
         let _ = self.wake.try_wait(|ev| {
             woke.want_weights |= ev.id == EV_WANT_WEIGHTS;
+            woke.rollout |= ev.id == super::EV_ROLLOUT;
             if let Some(k) = super::handover_slot(ev.id, self.slots)
                 && !woke.handovers.contains(&k)
             {
@@ -247,6 +248,8 @@ impl Drop for LearnerLink {
 pub struct Woke {
     /// A remote actor asked for the current weights again.
     pub want_weights: bool,
+    /// An actor said it sent a rollout.
+    pub rollout: bool,
     /// Slots whose new actor waits for its handover.
     pub handovers: Vec<usize>,
 }

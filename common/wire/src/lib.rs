@@ -114,6 +114,11 @@ pub const RESTART_EXIT_CODE: u8 = 75;
 
 /// How often the learner beats and refreshes late subscribers.
 pub const TICK: Duration = Duration::from_millis(100);
+/// How often a process polls for a sample whose event came first: over the link, an event and
+/// its sample travel separately, and the event often wins.
+pub const OVERTAKEN_POLL: Duration = Duration::from_millis(1);
+/// How long a process polls for such a sample before it waits for events again.
+pub const OVERTAKEN_FOR: Duration = Duration::from_millis(200);
 /// An actor that hears nothing from its learner for this long exits.
 pub const LEARNER_SILENCE: Duration = Duration::from_secs(2);
 /// A rollout send blocked this long by a full learner buffer is given up.

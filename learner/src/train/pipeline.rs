@@ -149,6 +149,7 @@ impl Pipeline {
         };
         let mut waited = std::time::Instant::now();
         let mut republished = waited;
+        let mut overtaken: Option<std::time::Instant> = None;
         while round.got.iter().any(|g| !g) {
             if waited.elapsed() > std::time::Duration::from_secs(10) {
                 let missing: Vec<usize> =
@@ -158,7 +159,13 @@ impl Pipeline {
                 ));
                 waited = std::time::Instant::now();
             }
-            let woke = link.wait(wire::TICK).map_err(anyhow::Error::from)?;
+            // A rollout whose event came without it is polled for (over the link they
+            // travel apart), else the learner waits for the next event.
+            let timeout = match overtaken {
+                Some(t) if t.elapsed() < wire::OVERTAKEN_FOR => wire::OVERTAKEN_POLL,
+                _ => wire::TICK,
+            };
+            let woke = link.wait(timeout).map_err(anyhow::Error::from)?;
             let e = book.ledger.envs_per_actor;
             for k in woke.handovers {
                 let envs = k * e..(k + 1) * e;
@@ -180,10 +187,17 @@ impl Pipeline {
             for line in book.refusals.lines(wire::Refusals::drain(), now) {
                 log(&line);
             }
+            let mut arrived = false;
             link.receive_rollouts(|h, payload| {
+                arrived = true;
                 book.take(link, &mut round, h, payload, tracker, log);
             })
             .map_err(anyhow::Error::from)?;
+            overtaken = match (arrived, woke.rollout) {
+                (true, _) => None,
+                (false, true) => Some(std::time::Instant::now()),
+                (false, false) => overtaken,
+            };
         }
         Ok(round.batch)
     }
