@@ -31,7 +31,7 @@ pub fn run(at: &Endpoint, tls: Option<&TlsFiles>, slot: u32) -> anyhow::Result<E
     // link would mirror the learner's services (with other limits) the moment ours closed.
     let mut ports: Option<(String, ActorLink)> = None;
     loop {
-        let Some(join) = wait_for_join(&listener, at, slot, last.as_ref())? else {
+        let Some(join) = wait_for_join(&listener, at)? else {
             return Ok(Exit::Done);
         };
         match serve_run(&bridge, &join, at, slot, last.as_ref(), &mut ports) {
@@ -44,6 +44,9 @@ pub fn run(at: &Endpoint, tls: Option<&TlsFiles>, slot: u32) -> anyhow::Result<E
                     join.run_id,
                     wire::JOIN_TIMEOUT.as_secs()
                 );
+                // What the listener holds came before the loss: only a later announcement
+                // says the learner (or its next start) is there.
+                let _ = listener.newest();
                 last = Some(joined);
             }
             Err(e) => return Err(e),
@@ -129,27 +132,12 @@ fn serve_run(
     }
 }
 
-/// The learner's announcement, or `None` if a signal came first. After `last`, only an
-/// announcement of another run (the learner's next start) or of the same run that gives this
-/// slot an incarnation past `last`'s (the learner presumed that one dead) counts.
-fn wait_for_join(
-    listener: &JoinListener,
-    at: &Endpoint,
-    slot: u32,
-    last: Option<&Joined>,
-) -> anyhow::Result<Option<JoinInfo>> {
+/// The learner's announcement, or `None` if a signal came first.
+fn wait_for_join(listener: &JoinListener, at: &Endpoint) -> anyhow::Result<Option<JoinInfo>> {
     let t0 = Instant::now();
     loop {
         if let Some(j) = listener.newest()? {
-            let fresh = last.is_none_or(|l| {
-                l.run_id != j.run_id
-                    || j.incarnations
-                        .get(slot as usize)
-                        .is_some_and(|&i| i > l.incarnation)
-            });
-            if fresh {
-                return Ok(Some(j));
-            }
+            return Ok(Some(j));
         }
         if signals::stop_requested() {
             return Ok(None);

@@ -316,10 +316,11 @@ fn ctrl_c_then_resume_ends_bit_identical_to_an_uninterrupted_run() {
     assert!(e.contains("another learner"), "{e}");
 }
 
-/// An actor that dies right after sending leaves its rollout taken; its successor's
-/// first rollout of the same version must not leave the learner's cursors behind its envs, or a
-/// later `--resume` restores them from the wrong state (which the learner detects: a restored
-/// env's first observation must be the one its last rollout ended on).
+/// An actor that dies right after sending leaves its rollout taken; its successor, started
+/// while the learner still waits for that version, gets its handover with the next version,
+/// and must not leave the learner's cursors behind its envs, or a later `--resume` restores
+/// them from the wrong state (which the learner detects: a restored env's first observation
+/// must be the one its last rollout ended on).
 #[test]
 fn an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
     let p = IoxPrefix::new("after_send");
@@ -337,7 +338,7 @@ fn an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
         .arg("--run-dir")
         .arg(&dir)
         // Actor 1 holds its third rollout back, so the learner still waits for version 3 when
-        // actor 0's successor starts and collects version 3 too.
+        // actor 0's successor starts and asks for its envs.
         .env("GANGLION_FAULT_ACTOR", "exit:0:3,delay:1:3:3000")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped());
@@ -349,10 +350,7 @@ fn an_actor_dying_after_its_send_leaves_the_cursors_right_for_resume() {
     let out = child.wait_with_output().expect("learner exits");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("respawned actor 0"), "no respawn: {err}");
-    assert!(
-        err.contains("replaces its predecessor's"),
-        "the successor's rollout of version 3 was not used: {err}"
-    );
+
     let resumed = train(&p, &dir, &["--resume"]);
     let resumed_err = String::from_utf8_lossy(&resumed.stderr);
     assert_eq!(summary(&resumed).steps, 40960, "{resumed_err}");

@@ -9,7 +9,7 @@
 
 pub mod episode;
 mod verify;
-pub use verify::{Differs, Mismatch};
+pub use verify::{Differs, Mismatch, first_difference};
 
 use crate::episode::EnvCursor;
 use ganglion_common::env::{Env, EnvSpec};

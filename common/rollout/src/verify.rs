@@ -1,15 +1,17 @@
-//! Re-simulating a rollout an actor claims: an episode depends only on its seed and its
-//! actions, so envs put back where the learner's cursors say and driven by the rollout's own
-//! actions must reproduce every observation, reward and done flag bit for bit.
+//! Checking a rollout an actor claims: an episode depends only on its seed and its actions,
+//! and an action only on the weights, the observation and the action stream of (env, version).
+//! So envs put back where the learner's cursors say, collecting again with the same weights,
+//! must reproduce the claimed rollout bit for bit: every observation, action, log-probability,
+//! reward, done flag and final observation, and the observation after the last step.
 
-use crate::{EnvGroup, Rollout, Section, episode_seed};
+use crate::{Rollout, Section};
 
-/// What differs first between a claimed rollout and its re-simulation.
+/// What differs first between a claimed rollout and its re-collection.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Mismatch {
     /// The global env.
     pub env: usize,
-    /// The step within the rollout (0-based).
+    /// The step within the rollout (0-based; `n_steps` for the next observation).
     pub step: usize,
     pub what: Differs,
 }
@@ -17,12 +19,12 @@ pub struct Mismatch {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Differs {
     Observation,
+    Action,
+    LogProb,
     Reward,
     DoneFlag,
     FinalObservation,
     NextObservation,
-    /// The env refused the claimed action (wrong size or not finite).
-    Action,
     /// The envs' episodes so far do not replay: an earlier, unverified rollout was false.
     History,
 }
@@ -31,110 +33,107 @@ impl std::fmt::Display for Differs {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Differs::Observation => "observation differs",
+            Differs::Action => "action differs",
+            Differs::LogProb => "log-probability differs",
             Differs::Reward => "reward differs",
             Differs::DoneFlag => "done flag differs",
             Differs::FinalObservation => "final observation differs",
             Differs::NextObservation => "next observation differs",
-            Differs::Action => "its action cannot be stepped",
             Differs::History => "the steps before it do not replay: an earlier rollout was false",
         })
     }
 }
 
-fn same(a: &[f32], b: &[f32]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-}
+/// The step sections in the order they are compared at each step.
+const AT_A_STEP: [(Section, Differs); 6] = [
+    (Section::Obs, Differs::Observation),
+    (Section::Actions, Differs::Action),
+    (Section::Logp, Differs::LogProb),
+    (Section::Rewards, Differs::Reward),
+    (Section::Flags, Differs::DoneFlag),
+    (Section::FinalObs, Differs::FinalObservation),
+];
 
-impl EnvGroup {
-    /// Steps this group's envs with `claimed`'s actions and compares each step's observation,
-    /// reward, done flags and final observation, and the observation after the last step,
-    /// with what `claimed` says, bit for bit. The group must be where `claimed` began (as
-    /// [`EnvGroup::restore`] from the learner's cursors puts it), and its envs advance.
-    pub fn verify(&mut self, claimed: &Rollout) -> Result<(), Mismatch> {
-        let (d, a) = (self.obs_dim, self.n_act);
-        let s = claimed.shape;
-        assert_eq!(s, self.shape(s.n_steps), "rollout shape");
-        let flags = claimed.section(Section::Flags);
-        for e in 0..s.n_envs {
-            let g = self.first_global + e;
-            let miss = |step, what| Mismatch { env: g, step, what };
-            for t in 0..s.n_steps {
-                let i = claimed.idx(e, t);
-                if !same(self.envs[e].obs(), &claimed.obs()[i * d..(i + 1) * d]) {
-                    return Err(miss(t, Differs::Observation));
+/// Where `claimed` first differs from `truth` (same shape), env by env and step by step, with
+/// envs numbered from `first_env`; `None` when every bit agrees.
+pub fn first_difference(claimed: &Rollout, truth: &Rollout, first_env: usize) -> Option<Mismatch> {
+    let s = claimed.shape;
+    if s != truth.shape {
+        return Some(Mismatch {
+            env: first_env,
+            step: 0,
+            what: Differs::Observation,
+        });
+    }
+    let same = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+    for e in 0..s.n_envs {
+        for t in 0..s.n_steps {
+            let i = claimed.idx(e, t);
+            for (section, what) in AT_A_STEP {
+                let w = s.per_env(section) / s.n_steps;
+                let r = i * w..(i + 1) * w;
+                if !same(
+                    &claimed.section(section)[r.clone()],
+                    &truth.section(section)[r],
+                ) {
+                    return Some(Mismatch {
+                        env: first_env + e,
+                        step: t,
+                        what,
+                    });
                 }
-                let step = self.envs[e]
-                    .step(&claimed.actions()[i * a..(i + 1) * a])
-                    .map_err(|_| miss(t, Differs::Action))?;
-                if step.reward.to_bits() != claimed.rewards()[i].to_bits() {
-                    return Err(miss(t, Differs::Reward));
-                }
-                let f = ((step.terminated as u32) * crate::FLAG_TERMINATED)
-                    | ((step.truncated as u32) * crate::FLAG_TRUNCATED);
-                if (f as f32).to_bits() != flags[i].to_bits() {
-                    return Err(miss(t, Differs::DoneFlag));
-                }
-                let fin = &claimed.final_obs()[i * d..(i + 1) * d];
-                let fin_ok = if step.truncated {
-                    same(self.envs[e].obs(), fin)
-                } else {
-                    fin.iter().all(|x| x.to_bits() == 0)
-                };
-                if !fin_ok {
-                    return Err(miss(t, Differs::FinalObservation));
-                }
-                if step.done() {
-                    self.episode[e] += 1;
-                    let seed = episode_seed(self.run_seed, g, self.restart[e], self.episode[e]);
-                    self.envs[e].reset(seed);
-                }
-            }
-            if !same(self.envs[e].obs(), &claimed.next_obs()[e * d..(e + 1) * d]) {
-                return Err(miss(s.n_steps, Differs::NextObservation));
             }
         }
-        Ok(())
+        let d = s.obs_dim;
+        let r = e * d..(e + 1) * d;
+        if !same(&claimed.next_obs()[r.clone()], &truth.next_obs()[r]) {
+            return Some(Mismatch {
+                env: first_env + e,
+                step: s.n_steps,
+                what: Differs::NextObservation,
+            });
+        }
     }
+    None
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::EnvGroup;
     use ganglion_common::env::{EnvKind, EnvSpec};
     use ganglion_common::norm::RunningStats;
     use ganglion_common::policy::{Policy, PolicyKind, PolicySpec};
 
-    fn collected() -> (EnvSpec, Policy, Vec<f32>, Rollout) {
+    fn collect(seed: u64) -> Rollout {
         let spec = EnvSpec::build(Some(EnvKind::Pr2), None, None).expect("pr2");
         let env = spec.make();
         let policy = Policy::for_env(PolicySpec::of(PolicyKind::Mlp, 4), &*env).expect("policy");
         let params = policy.init_params(7);
         let norm = RunningStats::new(policy.obs_dim).normaliser(10.0, 1e-8);
         // 120 steps: pr2 truncates its episodes at 100, so every env ends one and begins the next.
-        let r = EnvGroup::new(spec, 3, 2, 2).collect(&policy, &params, &norm, 1, 120);
-        (spec, policy, params, r)
+        EnvGroup::new(spec, seed, 2, 2).collect(&policy, &params, &norm, 1, 120)
     }
 
     #[test]
-    fn an_honest_rollout_verifies_and_a_one_ulp_change_is_found_where_it_is() {
-        let (spec, _, _, r) = collected();
-        EnvGroup::new(spec, 3, 2, 2)
-            .verify(&r)
-            .expect("the honest rollout");
+    fn a_recollection_agrees_and_a_one_ulp_change_is_found_where_it_is() {
+        let (r, again) = (collect(3), collect(3));
+        assert_eq!(
+            first_difference(&r, &again, 2),
+            None,
+            "the same envs and weights"
+        );
         let at = |e, t| r.idx(e, t);
+        let (d, a) = (r.shape.obs_dim, r.shape.n_act);
         let cases = [
             (Section::Rewards, at(1, 17), 1, 17, Differs::Reward),
-            (
-                Section::Obs,
-                at(0, 5) * r.shape.obs_dim + 3,
-                0,
-                5,
-                Differs::Observation,
-            ),
+            (Section::Obs, at(0, 5) * d + 3, 0, 5, Differs::Observation),
+            (Section::Actions, at(1, 9) * a + 2, 1, 9, Differs::Action),
+            (Section::Logp, at(0, 30), 0, 30, Differs::LogProb),
             (Section::Flags, at(1, 2), 1, 2, Differs::DoneFlag),
             (
                 Section::FinalObs,
-                at(0, 99) * r.shape.obs_dim,
+                at(0, 99) * d,
                 0,
                 99,
                 Differs::FinalObservation,
@@ -144,28 +143,24 @@ mod tests {
         for (section, i, env, step, what) in cases {
             let mut bad = r.clone();
             let x = &mut bad.section_mut(section)[i];
-            *x = f32::from_bits(x.to_bits() + 1);
-            let got = EnvGroup::new(spec, 3, 2, 2).verify(&bad);
+            *x = f32::from_bits(x.to_bits() ^ 1);
             let want = Mismatch {
                 env: 2 + env,
                 step,
                 what,
             };
-            assert_eq!(got, Err(want), "{section:?}");
+            assert_eq!(first_difference(&bad, &r, 2), Some(want), "{section:?}");
         }
     }
 
     #[test]
-    fn a_rollout_of_other_envs_than_the_cursors_say_fails_at_its_first_observation() {
-        let (spec, _, _, r) = collected();
-        let got = EnvGroup::new(spec, 4, 2, 2).verify(&r);
-        assert_eq!(
-            got,
-            Err(Mismatch {
-                env: 2,
-                step: 0,
-                what: Differs::Observation
-            })
-        );
+    fn a_rollout_of_other_envs_differs_at_its_first_observation() {
+        let got = first_difference(&collect(3), &collect(4), 2);
+        let want = Mismatch {
+            env: 2,
+            step: 0,
+            what: Differs::Observation,
+        };
+        assert_eq!(got, Some(want));
     }
 }

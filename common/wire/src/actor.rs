@@ -263,7 +263,11 @@ impl ActorLink {
             timeout,
         );
         drop(guard);
-        if weights && self.overtaken.is_none() {
+        if weights
+            && self
+                .overtaken
+                .is_none_or(|t| t.elapsed() >= super::OVERTAKEN_FOR)
+        {
             self.overtaken = Some(Instant::now());
         }
         if heard {

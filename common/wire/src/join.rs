@@ -5,7 +5,8 @@
 //!   each slot's next incarnation and, for a resumed start, the env cursors. Re-sent every
 //!   [`ANNOUNCE_EVERY`] by the learner's link thread, since the link forwards a sample once, to
 //!   whoever is connected then.
-//! - `ganglion/<run>/status` (pub/sub [`ActorStatus`]): every remote actor beats its slot,
+//! - `ganglion/<run>/status` (pub/sub [`ActorStatus`]): every actor (local ones too, for lost
+//!   rollouts) beats its slot,
 //!   incarnation, rollouts sent and the version of the last one every [`TICK`] from a thread
 //!   of its own. A slot silent for [`ACTOR_SILENCE`] is presumed dead; a rollout an actor says
 //!   it sent that has not arrived is requested again.

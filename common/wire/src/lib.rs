@@ -247,8 +247,9 @@ pub fn weights(
         .max_nodes(ports(slots) + 2 + links)
         .history_size(1)
         .subscriber_max_buffer_size(1)
-        // Two: an actor draining to the newest sample holds one while it receives the next.
-        .subscriber_max_borrowed_samples(2)
+        // Three: an actor waiting for its handover holds one, and draining to the newest it
+        // holds another while it receives the next.
+        .subscriber_max_borrowed_samples(3)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(iox("weights service"))

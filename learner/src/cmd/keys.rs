@@ -84,6 +84,12 @@ pub fn run(a: KeysArgs) -> anyhow::Result<()> {
     for role in roles {
         let dir = a.out.join(&role.name);
         if dir.join("key.pem").exists() {
+            if role.name == "learner" && !a.hosts.is_empty() {
+                eprintln!(
+                    "{} exists and is kept: its certificate keeps the names it has (--host applies to a new learner folder only)",
+                    dir.display()
+                );
+            }
             continue;
         }
         role.write(&dir, &ca_cert, &issuer, a.days)?;

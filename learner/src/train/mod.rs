@@ -178,6 +178,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 listen,
                 verifier: crate::train::verify::Verifier::new(
                     s.env_spec,
+                    &s.policy,
                     r.seed,
                     args.net.verify_fraction(),
                 ),

@@ -54,7 +54,15 @@ struct Book {
     /// Links refused at the TLS handshake (`tls/` only), logged per peer, rate-limited.
     refusals: wire::RefusalLog,
     verifier: Option<Verifier>,
+    /// Per slot: rollouts refused by verification in a row (a new incarnation collects the
+    /// same version from the same cursors, so a second refusal is no accident).
+    strikes: Vec<u32>,
+    /// Why the run cannot go on, found while taking a rollout.
+    fatal: Option<String>,
 }
+
+/// Rollouts of one slot refused by verification in a row that fail the run.
+const STRIKES: u32 = 3;
 
 impl Pipeline {
     pub fn start(a: PipelineArgs, n_params: usize, obs_dim: usize) -> anyhow::Result<Self> {
@@ -92,6 +100,8 @@ impl Pipeline {
                 respawns: 0,
                 refusals: wire::RefusalLog::default(),
                 verifier: a.verifier,
+                strikes: vec![0; a.slots],
+                fatal: None,
             },
             watch,
             link,
@@ -167,10 +177,13 @@ impl Pipeline {
             };
             let woke = link.wait(timeout).map_err(anyhow::Error::from)?;
             let e = book.ledger.envs_per_actor;
-            for k in woke.handovers {
+            // A slot this round already has gets its handover with the next version's weights.
+            for k in woke.handovers.into_iter().filter(|k| !round.got[*k]) {
                 let envs = k * e..(k + 1) * e;
-                link.hand_over(k, version, envs.start, &tracker.cursors[envs])
-                    .map_err(anyhow::Error::from)?;
+                // The actor asks again in 200 ms: a failed send costs it that wait.
+                if let Err(err) = link.hand_over(k, version, envs.start, &tracker.cursors[envs]) {
+                    log(&format!("could not hand actor {k} its envs: {err}"));
+                }
             }
             if woke.want_weights && republished.elapsed() > wire::TICK {
                 // A remote actor joined or lost the weights on the way: send them again.
@@ -190,9 +203,12 @@ impl Pipeline {
             let mut arrived = false;
             link.receive_rollouts(|h, payload| {
                 arrived = true;
-                book.take(link, &mut round, h, payload, tracker, log);
+                book.take(link, &mut round, h, payload, (tracker, params, norm), log);
             })
             .map_err(anyhow::Error::from)?;
+            if let Some(why) = book.fatal.take() {
+                return Err(Halt::Failed(anyhow::anyhow!(why)));
+            }
             overtaken = match (arrived, woke.rollout) {
                 (true, _) => None,
                 (false, true) => Some(std::time::Instant::now()),
@@ -226,7 +242,7 @@ impl Book {
         round: &mut Round,
         h: &RolloutHeader,
         payload: &[f32],
-        tracker: &EnvTracker,
+        (tracker, params, norm): (&EnvTracker, &[f32], &Normaliser),
         log: &mut dyn FnMut(&str),
     ) {
         let version = round.version;
@@ -239,9 +255,20 @@ impl Book {
                 let envs = first..first + self.ledger.envs_per_actor;
                 if let Some(v) = self.verifier.as_mut()
                     && v.draws(slot, version)
-                    && let Err(m) = v.check(&tracker.cursors[envs], round.shape, payload, first)
+                    && let Err(m) = v.check(
+                        &tracker.cursors[envs],
+                        (round.shape, payload, first),
+                        (params, norm, version),
+                    )
                 {
                     self.dropped += 1;
+                    self.strikes[slot] += 1;
+                    if self.strikes[slot] >= STRIKES {
+                        self.fatal = Some(format!(
+                            "actor {slot}'s rollouts of version {version} failed verification {STRIKES} times in a row from the same cursors (last: env {} step {}, {}): its host simulates differently, or an earlier unverified rollout was false",
+                            m.env, m.step, m.what
+                        ));
+                    }
                     link.tell_restart(slot);
                     log(&format!(
                         "rollout {} of actor {slot} (incarnation {}, version {version}) failed verification at env {} step {} ({}): refused, and the actor is told to restart from the learner's cursors",
@@ -259,6 +286,7 @@ impl Book {
                         h.incarnation
                     ));
                 }
+                self.strikes[slot] = 0;
                 round.batch.place(first, round.shape, payload);
                 self.ledger.follow(slot, h.incarnation);
                 round.got[slot] = true;
