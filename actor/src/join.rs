@@ -11,7 +11,7 @@ use crate::{Actor, Exit, Restore};
 use ganglion_common::run::RunFile;
 use ganglion_common::signals;
 use ganglion_wire::{
-    self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Side, TlsFiles,
+    self as wire, ActorLink, Bridge, Endpoint, JoinInfo, JoinListener, Reach, Side, TlsFiles,
 };
 use std::time::{Duration, Instant};
 
@@ -25,7 +25,7 @@ pub fn run(at: &Endpoint, tls: Option<&TlsFiles>, slot: u32) -> anyhow::Result<E
         "ganglion-actor {slot}: joining the learner at {at} (waiting up to {} s)",
         wire::JOIN_TIMEOUT.as_secs()
     );
-    let bridge = Bridge::start(at, Side::Connect, tls, None, None)?;
+    let bridge = Bridge::start(at, Side::Connect, tls, None, None, None)?;
     let mut last: Option<Joined> = None;
     // The ports on the last run's services: a rejoin of the same run keeps them, since the
     // link would mirror the learner's services (with other limits) the moment ours closed.
@@ -95,7 +95,13 @@ fn serve_run(
     } else {
         *ports = None;
         let link = bridge.admit(&join.run_id, || {
-            ActorLink::open_remote(&join.run_id, slot, run.actors, len, incarnation)
+            ActorLink::open(
+                &join.run_id,
+                (slot, run.actors),
+                len,
+                incarnation,
+                Reach::Linked,
+            )
         })?;
         *ports = Some((join.run_id.clone(), link));
     }

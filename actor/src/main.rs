@@ -96,15 +96,8 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     }
     match (&cli.connect, &cli.run_dir) {
         (Some(at), _) => {
-            let at: wire::Endpoint = at
-                .parse()
-                .map_err(|e: String| anyhow::anyhow!("--connect {e}"))?;
-            let tls = wire::TlsFiles::for_link(
-                &at,
-                "--connect",
-                cli.tls.as_deref(),
-                cli.insecure_network,
-            )?;
+            let (at, tls) =
+                wire::TlsFiles::link("--connect", at, cli.tls.as_deref(), cli.insecure_network)?;
             join::run(&at, tls.as_ref(), cli.actor_id)
         }
         (None, Some(dir)) => local(dir, cli.actor_id, cli.incarnation),
@@ -121,10 +114,10 @@ fn local(dir: &Path, slot: u32, incarnation: Option<u32>) -> anyhow::Result<Exit
     let mut actor = Actor::new(&run, slot, incarnation, pipe.run_id, resume, Some(dir))?;
     let mut link = wire::ActorLink::open(
         &actor.run_id,
-        slot,
-        run.actors,
+        (slot, run.actors),
         actor.rollout_len(),
         incarnation,
+        wire::Reach::Local,
     )?;
     actor.serve(&mut link)
 }
@@ -285,7 +278,6 @@ impl Actor {
     pub fn serve(&mut self, link: &mut wire::ActorLink) -> anyhow::Result<Exit> {
         let shape = self.shape();
         let tag = link.tag();
-        let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
         let mut done_version: Option<u64> = None;
         let fault = FaultPoint::from_env(self.slot, self.incarnation)?;
         let mut sent: u32 = 0;
@@ -314,36 +306,13 @@ impl Actor {
             if done_version.is_some_and(|v| h.version <= v) {
                 continue;
             }
-            if self.envs.group.is_none() {
-                let (first, n, a) = (self.first_env, self.envs.n, self.envs.n_act);
-                match link.handover(h.version, first, n, a)? {
-                    Some(cursors) => {
-                        let g = EnvGroup::restore(self.envs.kind, self.envs.seed, first, &cursors)
-                            .map_err(anyhow::Error::msg)?;
-                        self.envs.set(g);
-                    }
-                    None => {
-                        held = Some(sample);
-                        continue;
-                    }
-                }
+            if self.envs.group.is_none() && !self.take_handover(link, h.version)? {
+                held = Some(sample);
+                continue;
             }
-            let (params, norm) = match h.open(tag, n_params, n_norm, sample.payload()) {
-                Ok(x) => x,
-                Err(e) => {
-                    eprintln!(
-                        "ganglion-actor {}: dropped weights version {}: {e}",
-                        self.slot, h.version
-                    );
-                    continue;
-                }
-            };
-            let Some(group) = self.envs.group.as_mut() else {
+            let Some(mut out) = self.collect(link, &sample, shape)? else {
                 continue;
             };
-            let mut out = link.loan_rollout()?;
-            let view = RolloutMut::new(shape, out.payload_mut());
-            group.collect_into(&self.policy, params, &norm, h.version, view);
             drop(sample);
             fault.perturb(sent + 1, shape, out.payload_mut());
             let header = RolloutHeader::new(
@@ -371,6 +340,48 @@ impl Actor {
             }
             done_version = Some(h.version);
         }
+    }
+
+    /// Takes this actor's envs from the learner's handover for weights `version`; false while
+    /// it has not come.
+    fn take_handover(&mut self, link: &mut wire::ActorLink, version: u64) -> anyhow::Result<bool> {
+        let (first, n, a) = (self.first_env, self.envs.n, self.envs.n_act);
+        let Some(cursors) = link.handover(version, first, n, a)? else {
+            return Ok(false);
+        };
+        let g = EnvGroup::restore(self.envs.kind, self.envs.seed, first, &cursors)
+            .map_err(anyhow::Error::msg)?;
+        self.envs.set(g);
+        Ok(true)
+    }
+
+    /// One rollout of this actor's envs with `sample`'s weights, in a loaned rollout sample;
+    /// none for weights that fail their checks (logged).
+    fn collect(
+        &mut self,
+        link: &wire::ActorLink,
+        sample: &wire::Weights,
+        shape: RolloutShape,
+    ) -> anyhow::Result<Option<wire::RolloutLoan>> {
+        let h = *sample.header();
+        let (n_params, n_norm) = (self.policy.num_params(), self.policy.obs_dim);
+        let (params, norm) = match h.open(link.tag(), n_params, n_norm, sample.payload()) {
+            Ok(x) => x,
+            Err(e) => {
+                eprintln!(
+                    "ganglion-actor {}: dropped weights version {}: {e}",
+                    self.slot, h.version
+                );
+                return Ok(None);
+            }
+        };
+        let Some(group) = self.envs.group.as_mut() else {
+            return Ok(None);
+        };
+        let mut out = link.loan_rollout()?;
+        let view = RolloutMut::new(shape, out.payload_mut());
+        group.collect_into(&self.policy, params, &norm, h.version, view);
+        Ok(Some(out))
     }
 }
 

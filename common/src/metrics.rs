@@ -216,6 +216,9 @@ pub struct TrainSummary {
     /// spent on it.
     #[serde(default)]
     pub verification: Verification,
+    /// Frames and offers the learner's link refused before they reached the run (`--listen`).
+    #[serde(default)]
+    pub refused_frames: RefusedFrames,
     /// Stopped by Ctrl-C or SIGTERM before its last iteration.
     pub interrupted: bool,
     pub run_dir: PathBuf,
@@ -225,6 +228,15 @@ pub struct TrainSummary {
     /// summaries of binaries from before it was reported.
     #[serde(default = "unknown")]
     pub revision: String,
+}
+
+/// What the learner's link refused in one learner start, by kind (`ganglion_wire::FrameKind`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefusedFrames {
+    pub join: u64,
+    pub announcement: u64,
+    pub status: u64,
+    pub rollout: u64,
 }
 
 /// What `train --verify-rollouts` did in one learner start.
@@ -432,6 +444,7 @@ mod tests {
             respawns: 0,
             dropped_samples: 0,
             verification: Verification::default(),
+            refused_frames: RefusedFrames::default(),
             interrupted: false,
             run_dir: "runs/a".into(),
             checkpoint: "runs/a/checkpoints/ckpt-000002.safetensors".into(),

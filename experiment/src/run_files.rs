@@ -223,6 +223,7 @@ pub fn sample(variant: &str, k: u64, seed: u64, distance: f64, wall_s: f64) -> R
             respawns: 0,
             dropped_samples: 0,
             verification: Default::default(),
+            refused_frames: Default::default(),
             interrupted: false,
             run_dir: format!("work/{name}").into(),
             checkpoint: format!("work/{name}/checkpoints/ckpt-000489.safetensors").into(),

@@ -3,6 +3,7 @@
 //! `cargo test --workspace` builds the `ganglion-learner` and `ganglion-actor` binaries next to
 //! this crate's test executables, in the same target profile folder; [`bin`] finds them there.
 
+pub mod fuzz;
 pub mod remote;
 
 use ganglion_common::metrics::{self, MetricsRow, TrainSummary};
@@ -296,6 +297,11 @@ impl Lines {
                 .iter()
                 .any(|l| l.contains(needle))
         });
+    }
+
+    /// The lines so far.
+    pub fn lines(&self) -> Vec<String> {
+        self.0.lock().expect("lines").clone()
     }
 
     /// Every line so far, once the child has closed its stderr.

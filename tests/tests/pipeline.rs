@@ -9,6 +9,7 @@ use ganglion_tests::{
 };
 use ganglion_wire::{self as wire, RolloutHeader};
 use std::path::Path;
+use std::process::Output;
 use std::time::{Duration, Instant};
 
 fn mean_returns(dir: &Path) -> Vec<f64> {
@@ -89,31 +90,29 @@ fn a_killed_actor_is_respawned_from_the_learners_cursors_and_the_bits_hold() {
     );
 }
 
+/// The in-process reference of 16 384 steps, and the same run with 2 actors × 4 envs under
+/// fault point `fault` (`GANGLION_FAULT_ACTOR`) plus `extra`: its output, asserted ok.
+fn faulted_run(tag: &str, fault: &str, extra: &[&str]) -> (std::path::PathBuf, Output) {
+    let p = IoxPrefix::new(tag);
+    let steps = ["--steps", "16384"];
+    let want = checkpoint(&train(
+        &p,
+        &tmp(&format!("{tag}_ref")),
+        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
+    ));
+    let two = ["--record", "none", "--actors", "2", "--envs-per-actor", "4"];
+    let mut c = train_command(&p, &tmp(tag), &[&steps[..], &two[..], extra].concat());
+    c.env("GANGLION_FAULT_ACTOR", fault);
+    let out = c.output().expect("learner runs");
+    assert_ok(&out, format_args!("train with fault {fault} {extra:?}"));
+    (want, out)
+}
+
 /// `--verify-rollouts 1` re-simulates every rollout: one whose reward is 1 ulp off is refused,
 /// its actor restarts from the learner's cursors, and the run ends on a clean run's bits.
 #[test]
 fn a_reward_one_ulp_off_fails_verification_and_the_bits_hold() {
-    let p = IoxPrefix::new("verify");
-    let steps = ["--steps", "16384"];
-    let want = checkpoint(&train(
-        &p,
-        &tmp("verify_ref"),
-        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
-    ));
-    let dir = tmp("verify");
-    let mut c = train_command(
-        &p,
-        &dir,
-        &[
-            &steps[..],
-            &["--record", "none", "--actors", "2", "--envs-per-actor", "4"],
-        ]
-        .concat(),
-    );
-    c.args(["--verify-rollouts", "1"])
-        .env("GANGLION_FAULT_ACTOR", "reward:1:3");
-    let out = c.output().expect("learner runs");
-    assert_ok(&out, "train --verify-rollouts 1 with a perturbed reward");
+    let (want, out) = faulted_run("verify", "reward:1:3", &["--verify-rollouts", "1"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("rollout 3 of actor 1 (incarnation 0, version 3) failed verification at env 4 step 128 (reward differs)"),
@@ -129,26 +128,7 @@ fn a_reward_one_ulp_off_fails_verification_and_the_bits_hold() {
 /// again, as a remote one's is, and the run keeps its bits.
 #[test]
 fn a_rollout_lost_in_shared_memory_is_asked_for_again_and_the_bits_hold() {
-    let p = IoxPrefix::new("lost");
-    let steps = ["--steps", "16384"];
-    let want = checkpoint(&train(
-        &p,
-        &tmp("lost_ref"),
-        &[&steps[..], &["--actors", "0", "--envs", "8"]].concat(),
-    ));
-    let dir = tmp("lost");
-    let mut c = train_command(
-        &p,
-        &dir,
-        &[
-            &steps[..],
-            &["--record", "none", "--actors", "2", "--envs-per-actor", "4"],
-        ]
-        .concat(),
-    );
-    c.env("GANGLION_FAULT_ACTOR", "lose:0:3");
-    let out = c.output().expect("learner runs");
-    assert_ok(&out, "train with a rollout lost in shared memory");
+    let (want, out) = faulted_run("lost", "lose:0:3", &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("re-requested rollout 2 of actor 0"),

@@ -73,13 +73,23 @@ pub struct ActorLink {
     overtaken: Option<Instant>,
     /// Reached over the link (an actor on another host).
     linked: bool,
-    remote: Option<Remote>,
+    beat: Beat,
     _node: Node<Ipc>,
+}
+
+/// Where an actor is, as its ports on the run's services see it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reach {
+    /// On the learner's host: shared memory only.
+    Local,
+    /// On another host, over the link: the services admit the links' ports, and the actor
+    /// asks for weights it waits for too long.
+    Linked,
 }
 
 /// An actor's status beat, its last rollout (sent again when the learner says it is lost),
 /// and (on another host) when it last asked for weights.
-struct Remote {
+struct Beat {
     cell: Arc<StatusCell>,
     _beat: StatusBeat,
     last: Option<(RolloutHeader, Vec<f32>)>,
@@ -93,50 +103,13 @@ struct Remote {
 /// A remote actor waiting this long for newer weights asks for them again.
 const ASK_AFTER: Duration = Duration::from_millis(500);
 
-impl ActorLink {
-    /// Opens the services of run `run` (with `slots` actor slots) as the actor of `slot`,
-    /// whose rollouts are `rollout_len` floats, as `incarnation`; a thread beats its status.
-    pub fn open(
-        run: &str,
-        slot: u32,
-        slots: usize,
-        rollout_len: usize,
-        incarnation: u32,
-    ) -> Result<Self, WireError> {
-        let mut link = Self::open_with(run, slot, Limits::from(slots), rollout_len)?;
-        link.beat(run, slot, Limits::from(slots), incarnation)?;
-        Ok(link)
-    }
-
-    /// As [`ActorLink::open`] for an actor that reached the run over the link, as
-    /// `incarnation`: the services admit the links' ports, and a thread beats its status.
-    pub fn open_remote(
-        run: &str,
-        slot: u32,
-        slots: usize,
-        rollout_len: usize,
-        incarnation: u32,
-    ) -> Result<Self, WireError> {
-        let limits = Limits::linked(slots);
-        let mut link = Self::open_with(run, slot, limits, rollout_len)?;
-        link.linked = true;
-        link.beat(run, slot, limits, incarnation)?;
-        Ok(link)
-    }
-
-    /// Starts the status beat of this actor as `incarnation`; it keeps its last rollout, to
-    /// send again when the learner asks.
-    fn beat(
-        &mut self,
-        run: &str,
-        slot: u32,
-        limits: Limits,
-        incarnation: u32,
-    ) -> Result<(), WireError> {
+impl Beat {
+    /// Starts the status beat of the actor of `slot` as `incarnation`.
+    fn start(run: &str, slot: u32, limits: Limits, incarnation: u32) -> Result<Self, WireError> {
         let cell = Arc::new(StatusCell::default());
         cell.incarnation.store(incarnation, Ordering::SeqCst);
         let beat = StatusBeat::start(run, slot, limits, cell.clone())?;
-        self.remote = Some(Remote {
+        Ok(Beat {
             cell,
             _beat: beat,
             last: None,
@@ -144,18 +117,46 @@ impl ActorLink {
             done: None,
             waiting_since: Instant::now(),
             asked: Instant::now() - ASK_AFTER,
-        });
-        Ok(())
+        })
+    }
+
+    /// Rollout `header` went out (or, in a test, was lost on the way): the beat says so.
+    fn sent(&mut self, header: &RolloutHeader) {
+        self.done = Some(header.version);
+        self.waiting_since = Instant::now();
+        self.cell.version.store(header.version, Ordering::SeqCst);
+        self.cell.sent.store(header.seq + 1, Ordering::SeqCst);
+    }
+}
+
+impl ActorLink {
+    /// Opens the services of run `run` (with `slots` actor slots) as the actor of `slot` at
+    /// `reach`, whose rollouts are `rollout_len` floats, as `incarnation`; a thread beats its
+    /// status, and the link keeps its last rollout to send again when the learner asks.
+    pub fn open(
+        run: &str,
+        (slot, slots): (u32, usize),
+        rollout_len: usize,
+        incarnation: u32,
+        reach: Reach,
+    ) -> Result<Self, WireError> {
+        let limits = match reach {
+            Reach::Local => Limits::from(slots),
+            Reach::Linked => Limits::linked(slots),
+        };
+        let beat = Beat::start(run, slot, limits, incarnation)?;
+        let mut link = Self::open_with(run, slot, limits, rollout_len, beat)?;
+        link.linked = reach == Reach::Linked;
+        Ok(link)
     }
 
     /// A remote actor starts over as `incarnation` (told to restart): nothing sent yet.
     pub fn restarted(&mut self, incarnation: u32) {
-        if let Some(r) = &mut self.remote {
-            r.cell.incarnation.store(incarnation, Ordering::SeqCst);
-            r.cell.sent.store(0, Ordering::SeqCst);
-            r.last = None;
-            r.done = None;
-        }
+        let b = &mut self.beat;
+        b.cell.incarnation.store(incarnation, Ordering::SeqCst);
+        b.cell.sent.store(0, Ordering::SeqCst);
+        b.last = None;
+        b.done = None;
     }
 
     /// A remote actor back in the run after losing its learner, as `incarnation`: nothing
@@ -172,6 +173,7 @@ impl ActorLink {
         slot: u32,
         slots: Limits,
         rollout_len: usize,
+        beat: Beat,
     ) -> Result<Self, WireError> {
         let node = super::node(&format!(
             "ganglion-actor-{run}-{slot}-{}",
@@ -225,7 +227,7 @@ impl ActorLink {
             heard_once: false,
             overtaken: None,
             linked: false,
-            remote: None,
+            beat,
             _node: node,
         })
     }
@@ -248,7 +250,7 @@ impl ActorLink {
             Some(t) if t.elapsed() < super::OVERTAKEN_FOR => super::OVERTAKEN_POLL,
             _ => TICK,
         };
-        let resend_id = self.remote.as_ref().map(|r| r.resend_id);
+        let resend_id = self.beat.resend_id;
         let _ = self.waitset.wait_and_process_once_with_timeout(
             |_| {
                 let _ = self.listener.try_wait(|ev| {
@@ -256,7 +258,7 @@ impl ActorLink {
                     stop |= ev.id == EV_STOP;
                     restart |= ev.id == self.restart_id;
                     weights |= ev.id == super::EV_WEIGHTS;
-                    resend |= Some(ev.id) == resend_id;
+                    resend |= ev.id == resend_id;
                 });
                 CallbackProgression::Continue
             },
@@ -341,29 +343,26 @@ impl ActorLink {
         if newest.is_some() {
             self.overtaken = None;
         }
-        if let (Some(r), Some(s)) = (&mut self.remote, &newest)
-            && r.done.is_none_or(|d| s.user_header().version > d)
+        if let Some(s) = &newest
+            && self.beat.done.is_none_or(|d| s.user_header().version > d)
         {
-            r.waiting_since = Instant::now();
+            self.beat.waiting_since = Instant::now();
         }
         Ok(newest.map(Weights))
     }
 
     /// A remote actor that has waited [`ASK_AFTER`] for newer weights asks for them again.
     fn ask_for_weights(&mut self) {
-        if self.linked
-            && let Some(r) = &mut self.remote
-            && r.waiting_since.elapsed() > ASK_AFTER
-            && r.asked.elapsed() > ASK_AFTER
-        {
+        let b = &mut self.beat;
+        if self.linked && b.waiting_since.elapsed() > ASK_AFTER && b.asked.elapsed() > ASK_AFTER {
             let _ = self.notifier.notify_with_custom_event_id(EV_WANT_WEIGHTS);
-            r.asked = Instant::now();
+            b.asked = Instant::now();
         }
     }
 
     /// Sends the last rollout again (the learner says it never arrived).
     fn resend(&mut self) -> Result<(), WireError> {
-        let Some((h, payload)) = self.remote.as_ref().and_then(|r| r.last.as_ref()) else {
+        let Some((h, payload)) = self.beat.last.as_ref() else {
             return Ok(());
         };
         let mut s = self
@@ -393,13 +392,8 @@ impl ActorLink {
     /// Test-only (`GANGLION_FAULT_ACTOR=lose:SLOT:N`): everything [`ActorLink::send_rollout`]
     /// does but the send, as if the sample were lost in shared memory.
     pub fn lose_rollout(&mut self, loan: RolloutLoan, header: RolloutHeader) {
-        if let Some(r) = &mut self.remote {
-            r.last = Some((header, loan.0.payload().to_vec()));
-            r.done = Some(header.version);
-            r.waiting_since = Instant::now();
-            r.cell.version.store(header.version, Ordering::SeqCst);
-            r.cell.sent.store(header.seq + 1, Ordering::SeqCst);
-        }
+        self.beat.last = Some((header, loan.0.payload().to_vec()));
+        self.beat.sent(&header);
     }
 
     /// Sends a filled rollout with its header and wakes the learner. Returns how many
@@ -410,16 +404,9 @@ impl ActorLink {
         header: RolloutHeader,
     ) -> Result<usize, WireError> {
         *loan.0.user_header_mut() = header;
-        if let Some(r) = &mut self.remote {
-            r.last = Some((header, loan.0.payload().to_vec()));
-        }
+        self.beat.last = Some((header, loan.0.payload().to_vec()));
         let reached = loan.0.send().map_err(iox("rollout send"))?;
-        if let Some(r) = &mut self.remote {
-            r.done = Some(header.version);
-            r.waiting_since = Instant::now();
-            r.cell.version.store(header.version, Ordering::SeqCst);
-            r.cell.sent.store(header.seq + 1, Ordering::SeqCst);
-        }
+        self.beat.sent(&header);
         let _ = self.notifier.notify_with_custom_event_id(EV_ROLLOUT);
         Ok(reached)
     }

@@ -246,6 +246,28 @@ impl RolloutHeader {
         expected: RolloutShape,
         payload: &[f32],
     ) -> Result<(), Reject> {
+        self.check_layout(run_tag, first_env, expected, payload.len())?;
+        if let Some(i) = payload.iter().position(|x| !x.is_finite()) {
+            return Err(Reject::NonFinite(i));
+        }
+        if self.version != version {
+            return Err(Reject::Version {
+                got: self.version,
+                expected: version,
+            });
+        }
+        Ok(())
+    }
+
+    /// The checks of [`Self::check`] that need no payload values: magic, layout, run, shape
+    /// at `first_env`, and that the payload holds `floats` floats, as the header says.
+    pub fn check_layout(
+        &self,
+        run_tag: u64,
+        first_env: usize,
+        expected: RolloutShape,
+        floats: usize,
+    ) -> Result<(), Reject> {
         if self.magic != ROLLOUT_MAGIC {
             return Err(Reject::Magic(self.magic));
         }
@@ -280,19 +302,10 @@ impl RolloutHeader {
                 expected: want,
             });
         }
-        if payload.len() as u64 != self.len {
+        if floats as u64 != self.len {
             return Err(Reject::Length {
-                got: payload.len(),
+                got: floats,
                 header: self.len,
-            });
-        }
-        if let Some(i) = payload.iter().position(|x| !x.is_finite()) {
-            return Err(Reject::NonFinite(i));
-        }
-        if self.version != version {
-            return Err(Reject::Version {
-                got: self.version,
-                expected: version,
             });
         }
         Ok(())

@@ -149,7 +149,8 @@ pub struct ActorStatus {
     pub incarnation: u32,
     /// Rollouts this incarnation sent.
     pub sent: u32,
-    pub reserved: u32,
+    /// [`LAYOUT_VERSION`](super::LAYOUT_VERSION) of the actor that beats.
+    pub layout_version: u32,
     /// Weights version of the last rollout sent (meaningless while `sent` is 0).
     pub version: u64,
 }
@@ -217,7 +218,7 @@ impl StatusBeat {
                         actor: slot,
                         incarnation: cell.incarnation.load(Ordering::SeqCst),
                         sent: cell.sent.load(Ordering::SeqCst),
-                        reserved: 0,
+                        layout_version: super::LAYOUT_VERSION,
                         version: cell.version.load(Ordering::SeqCst),
                     };
                     let _ = publisher.send_copy(s);

@@ -1,6 +1,7 @@
 //! The learner's end of the wire: its ports on the run's services, the WaitSet it waits in,
 //! and the heartbeat thread that keeps its actors alive while it trains.
 
+use super::guard::{FrameGuard, FrameRules, RefusedFrames};
 use super::{
     ActorStatus, Announcement, Bridge, EV_HEARTBEAT, EV_STOP, EV_WANT_WEIGHTS, EV_WEIGHTS,
     Endpoint, HandoverHeader, Ipc, JoinInfo, Limits, RolloutHeader, Side, TICK, WeightsHeader,
@@ -23,6 +24,8 @@ use std::time::Duration;
 pub struct LearnerLink {
     /// The link to other hosts (`--listen`), and what it announces to joining actors.
     remote: Option<(Bridge, Announcement)>,
+    /// What the link's guard refused.
+    refused: Arc<RefusedFrames>,
     /// Every actor's status beats (what it sent), local and remote.
     status: Subscriber<Ipc, ActorStatus, ()>,
     slots: usize,
@@ -83,6 +86,7 @@ impl LearnerLink {
             .subscriber_builder()
             .create()
             .map_err(iox("status subscriber"))?;
+        let refused = Arc::new(RefusedFrames::default());
         let remote = match listen {
             None => None,
             Some(l) => {
@@ -91,18 +95,26 @@ impl LearnerLink {
                 if l.endpoint.is_tls() {
                     super::Refusals::install();
                 }
+                let rules = FrameRules {
+                    run_tag: super::run_tag(run),
+                    slots,
+                    shape: l.rollout,
+                };
+                let guard = FrameGuard::new(rules, refused.clone());
                 let bridge = Bridge::start(
                     &l.endpoint,
                     Side::Listen,
                     l.tls.as_ref(),
                     Some(run),
                     Some(extra),
+                    Some(guard),
                 )?;
                 Some((bridge, announcement))
             }
         };
         Ok(LearnerLink {
             remote,
+            refused,
             status,
             slots,
             weights,
@@ -117,6 +129,11 @@ impl LearnerLink {
         })
     }
 
+    /// The frames and offers the link's guard refused so far.
+    pub fn refused_frames(&self) -> &RefusedFrames {
+        &self.refused
+    }
+
     /// Whether actors on other hosts may join.
     pub fn is_remote(&self) -> bool {
         self.remote.is_some()
@@ -125,8 +142,10 @@ impl LearnerLink {
     /// Hands every status beat of an actor received so far to `each`.
     pub fn receive_statuses(&self, mut each: impl FnMut(&ActorStatus)) -> Result<(), WireError> {
         while let Some(s) = self.status.receive().map_err(iox("status receive"))? {
-            if s.payload().run_tag == self.tag {
-                each(s.payload());
+            let p = s.payload();
+            let ours = p.run_tag == self.tag && (p.actor as usize) < self.slots;
+            if ours && p.layout_version == super::LAYOUT_VERSION {
+                each(p);
             }
         }
         Ok(())
@@ -260,6 +279,8 @@ pub struct Listen {
     /// The learner's certificate folder (`tls/` endpoints).
     pub tls: Option<super::TlsFiles>,
     pub join: JoinInfo,
+    /// The shape of one slot's rollout, which the link's guard admits.
+    pub rollout: ganglion_rollout::RolloutShape,
 }
 
 /// Stops the actors of a run from any thread: the heartbeat thread sends the stop event in

@@ -14,6 +14,8 @@
 //! heartbeat and the loan and send of samples, so the binaries never touch iceoryx2.
 
 mod actor;
+mod carrier;
+mod guard;
 mod handover;
 mod header;
 mod join;
@@ -21,7 +23,8 @@ mod learner;
 mod remote;
 mod tls;
 
-pub use actor::{ActorLink, Heard, RolloutLoan, Weights};
+pub use actor::{ActorLink, Heard, Reach, RolloutLoan, Weights};
+pub use guard::{FrameKind, FrameRules, RefusedFrames};
 pub use handover::{HandoverHeader, ev_handover, handover_slot};
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};
 pub use join::{ACTOR_SILENCE, ActorStatus, Announcement, JoinInfo, JoinListener};
@@ -80,7 +83,7 @@ pub fn env_start(incarnation: u32, resumed: bool) -> EnvStart {
 }
 
 /// Bumped whenever a header or payload layout changes.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 pub const WEIGHTS_MAGIC: u64 = u64::from_le_bytes(*b"GNGLWGT1");
 pub const ROLLOUT_MAGIC: u64 = u64::from_le_bytes(*b"GNGLROL1");
 
@@ -137,7 +140,8 @@ pub enum WireError {
     Link { what: String, detail: String },
     #[error("the learner is gone (no heartbeat for {0:.1} s)")]
     LearnerGone(f64),
-    /// A link the security rules refuse (see [`TlsFiles::for_link`]), as one line.
+    /// A link the security rules refuse (see [`TlsFiles::for_link`]), or an endpoint that is
+    /// not one, as one line.
     #[error("{0}")]
     Insecure(String),
 }

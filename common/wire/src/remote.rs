@@ -10,15 +10,14 @@
 //! run's CA ([`TlsFiles`]), so nothing without one joins; plain `tcp/` is for loopback, or
 //! needs `--insecure-network`.
 
+use super::carrier::{LinkCarrier, LinkFault};
+use super::guard::FrameGuard;
 use super::{TlsFiles, WireError, iox};
 use iceoryx2::service::service_name::ServiceName;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
-use iceoryx2_link_backend::service_description::ServiceDescriptor;
-use iceoryx2_link_backend::{Reactive, WakeHandle};
-use iceoryx2_link_carrier::{Announcement, Carrier, Channel, Frame, Offer};
 use iceoryx2_link_tunnel::Tunnel;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -206,13 +205,14 @@ pub struct Bridge {
 impl Bridge {
     /// Opens a Zenoh session at `endpoint` (with this side's certificates for `tls/`) and
     /// starts linking the services `run` (if known yet) and [`JOIN`]. `extra` runs in the
-    /// thread too.
+    /// thread too; `guard` checks what arrives (a learner's link).
     pub fn start(
         endpoint: &Endpoint,
         side: Side,
         tls: Option<&TlsFiles>,
         run: Option<&str>,
         extra: Option<Extra>,
+        guard: Option<FrameGuard>,
     ) -> Result<Self, WireError> {
         let scope = Scope(Arc::new(Mutex::new(run.map(str::to_string))));
         let gate = Arc::new(Mutex::new(()));
@@ -229,6 +229,7 @@ impl Bridge {
                 super::new_run_id()
             ),
             fault: LinkFault::from_env()?,
+            guard: guard.map(Arc::new),
         };
         let thread = super::spawn_when_ready(
             "link",
@@ -274,6 +275,7 @@ struct LinkThread {
     quit: Arc<AtomicBool>,
     name: String,
     fault: LinkFault,
+    guard: Option<Arc<FrameGuard>>,
 }
 
 impl LinkThread {
@@ -288,9 +290,10 @@ impl LinkThread {
             let cfg = super::config()?;
             let node = super::node_in(&self.name, &cfg)?;
             let carrier = open_carrier(&zcfg, self.tls, &self.quit)?;
-            let carrier = FaultyCarrier {
+            let carrier = LinkCarrier {
                 inner: carrier,
                 fault: self.fault.clone(),
+                guard: self.guard.clone(),
             };
             let scope = self.scope.clone();
             let mut link =
@@ -356,104 +359,3 @@ fn open_carrier(
 
 /// How often an actor tries to reach its learner.
 const RETRY_EVERY: Duration = Duration::from_millis(250);
-
-/// Test-only: `GANGLION_FAULT_LINK=drop:N[,N…]` makes this process's carrier drop the N-th
-/// rollout frame it receives (1-based), as a full carrier inbox would.
-#[derive(Clone, Default)]
-struct LinkFault {
-    drop: Arc<Vec<u64>>,
-    seen: Arc<AtomicU64>,
-}
-
-impl LinkFault {
-    const VAR: &str = "GANGLION_FAULT_LINK";
-
-    fn from_env() -> Result<Self, WireError> {
-        let Ok(v) = std::env::var(Self::VAR) else {
-            return Ok(Self::default());
-        };
-        let bad = || WireError::Link {
-            what: Self::VAR.into(),
-            detail: format!("`{v}` is not drop:N[,N...]"),
-        };
-        let list = v.strip_prefix("drop:").ok_or_else(bad)?;
-        let drop = list
-            .split(',')
-            .map(|n| n.parse::<u64>().map_err(|_| bad()))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(LinkFault {
-            drop: Arc::new(drop),
-            seen: Arc::default(),
-        })
-    }
-}
-
-/// The Zenoh carrier, with [`LinkFault`]'s dropped frames on the rollouts channel.
-struct FaultyCarrier {
-    inner: ZenohCarrier,
-    fault: LinkFault,
-}
-
-impl Carrier for FaultyCarrier {
-    type AnnouncementError = <ZenohCarrier as Carrier>::AnnouncementError;
-    type ListError = <ZenohCarrier as Carrier>::ListError;
-    type ChannelError = <ZenohCarrier as Carrier>::ChannelError;
-    type Channel = FaultyChannel;
-
-    fn announce(&mut self, a: Announcement) -> Result<(), Self::AnnouncementError> {
-        self.inner.announce(a)
-    }
-
-    fn generation(&self) -> iceoryx2_bb_elementary::generation::Generation {
-        self.inner.generation()
-    }
-
-    fn offers(&self, callback: &mut dyn FnMut(Offer)) -> Result<(), Self::ListError> {
-        self.inner.offers(callback)
-    }
-
-    fn open_channel(&mut self, d: &ServiceDescriptor) -> Result<FaultyChannel, Self::ChannelError> {
-        let rollouts = d.name.as_str().ends_with("/rollouts") && !self.fault.drop.is_empty();
-        Ok(FaultyChannel {
-            inner: self.inner.open_channel(d)?,
-            fault: rollouts.then(|| self.fault.clone()),
-        })
-    }
-}
-
-impl Reactive for FaultyCarrier {
-    fn attach(&mut self, wake: WakeHandle) {
-        self.inner.attach(wake);
-    }
-}
-
-struct FaultyChannel {
-    inner: <ZenohCarrier as Carrier>::Channel,
-    fault: Option<LinkFault>,
-}
-
-impl Channel for FaultyChannel {
-    type Error = <<ZenohCarrier as Carrier>::Channel as Channel>::Error;
-
-    fn send(&mut self, frame: Frame<'_>) -> Result<(), Self::Error> {
-        self.inner.send(frame)
-    }
-
-    fn receive<R>(&mut self, on_frame: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, Self::Error> {
-        let Some(f) = &self.fault else {
-            return self.inner.receive(on_frame);
-        };
-        let (drop, seen) = (f.drop.clone(), f.seen.clone());
-        let mut on_frame = Some(on_frame);
-        let got = self.inner.receive(|bytes| {
-            let n = seen.fetch_add(1, Ordering::SeqCst) + 1;
-            if drop.contains(&n) {
-                eprintln!("{}: dropped rollout frame {n}", LinkFault::VAR);
-                None
-            } else {
-                on_frame.take().map(|f| f(bytes))
-            }
-        })?;
-        Ok(got.flatten())
-    }
-}

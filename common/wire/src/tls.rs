@@ -40,6 +40,21 @@ impl TlsFiles {
         })
     }
 
+    /// The endpoint `at` given with `flag` (`--listen`, `--connect`) and its certificates by
+    /// [`Self::for_link`]: the one way learner and actor read their link's flags.
+    pub fn link(
+        flag: &str,
+        at: &str,
+        tls: Option<&Path>,
+        insecure: bool,
+    ) -> Result<(Endpoint, Option<Self>), WireError> {
+        let endpoint: Endpoint = at
+            .parse()
+            .map_err(|e: String| WireError::Insecure(format!("{flag} {e}")))?;
+        let tls = Self::for_link(&endpoint, flag, tls, insecure)?;
+        Ok((endpoint, tls))
+    }
+
     /// The certificates of a link at `endpoint`, given with `flag` (`--listen`, `--connect`)
     /// and `--tls` = `tls`: `tls/` needs them, plain `tcp/` takes none, and `tcp/` off
     /// loopback is refused unless `insecure` (`--insecure-network`, which warns).

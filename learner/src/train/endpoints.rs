@@ -2,6 +2,7 @@
 //! command line, `TrainArgs` and the tests name them in one place.
 
 use crate::live::LiveArgs;
+use ganglion_rollout::RolloutShape;
 use ganglion_wire as wire;
 use std::path::PathBuf;
 
@@ -57,24 +58,19 @@ impl Opening {
         let Some(at) = &net.listen else {
             return Ok(None);
         };
-        let endpoint: wire::Endpoint = at
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("--listen {e}"))?;
-        let tls = wire::TlsFiles::for_link(
-            &endpoint,
-            "--listen",
-            net.tls.as_deref(),
-            net.insecure_network,
-        )?;
+        let (endpoint, tls) =
+            wire::TlsFiles::link("--listen", at, net.tls.as_deref(), net.insecure_network)?;
         Ok(Some(Opening { endpoint, tls }))
     }
 
-    /// What the learner's link opens, with what joining actors learn.
-    pub fn listen(self, join: wire::JoinInfo) -> wire::Listen {
+    /// What the learner's link opens, with what joining actors learn and the shape of one
+    /// slot's rollout, which its guard admits.
+    pub fn listen(self, join: wire::JoinInfo, rollout: RolloutShape) -> wire::Listen {
         wire::Listen {
             endpoint: self.endpoint,
             tls: self.tls,
             join,
+            rollout,
         }
     }
 }

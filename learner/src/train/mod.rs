@@ -153,8 +153,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Collector::InProcess(groups)
     } else {
         let resumed = s.resumed_from.is_some();
+        let slot_shape = RolloutShape {
+            n_envs: r.envs_per_actor(),
+            n_steps: r.steps_per_env,
+            obs_dim: s.policy.obs_dim,
+            n_act: s.policy.n_act,
+        };
         let listen = opening.map(|o| {
-            o.listen(wire::JoinInfo {
+            let join = wire::JoinInfo {
                 run_id: run_id.clone(),
                 config: s.config_text.clone(),
                 start: s.start,
@@ -165,7 +171,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 } else {
                     Vec::new()
                 },
-            })
+            };
+            o.listen(join, slot_shape)
         });
         let p = Pipeline::start(
             PipelineArgs {
@@ -335,9 +342,14 @@ fn train_loop(
     }
     let wall = start.elapsed().as_secs_f64();
     let sps = steps_per_s(s.state.step - step0, wall);
-    let (dropped, respawns, verification) = match collector {
-        Collector::InProcess(_) => (0, 0, Default::default()),
-        Collector::Actors(p) => (p.dropped(), p.respawns(), p.verification()),
+    let (dropped, respawns, verification, refused_frames) = match collector {
+        Collector::InProcess(_) => (0, 0, Default::default(), Default::default()),
+        Collector::Actors(p) => (
+            p.dropped(),
+            p.respawns(),
+            p.verification(),
+            p.refused_frames(&mut |l| eprintln!("{l}")),
+        ),
     };
     if verification.checked > 0 {
         eprintln!(
@@ -359,6 +371,7 @@ fn train_loop(
         respawns,
         dropped_samples: dropped,
         verification,
+        refused_frames,
         interrupted,
         run_dir: s.dir.clone(),
         checkpoint: last_ckpt.clone(),

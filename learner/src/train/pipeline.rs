@@ -8,6 +8,7 @@ use crate::train::ledger::{Ledger, Refused};
 use crate::train::supervisor::{self, Event, Launch, Supervisor};
 use crate::train::verify::Verifier;
 use crate::train::watch::{SlotView, Watch};
+use ganglion_common::metrics;
 use ganglion_common::norm::Normaliser;
 use ganglion_common::signals;
 use ganglion_rollout::episode::EnvTracker;
@@ -53,6 +54,8 @@ struct Book {
     respawns: u64,
     /// Links refused at the TLS handshake (`tls/` only), logged per peer, rate-limited.
     refusals: wire::RefusalLog,
+    /// The guard's counts when they were last logged, and when.
+    frames_logged: ([u64; 4], std::time::Instant),
     verifier: Option<Verifier>,
     /// Per slot: rollouts refused by verification in a row (a new incarnation collects the
     /// same version from the same cursors, so a second refusal is no accident).
@@ -99,6 +102,7 @@ impl Pipeline {
                 dropped: 0,
                 respawns: 0,
                 refusals: wire::RefusalLog::default(),
+                frames_logged: ([0; 4], std::time::Instant::now()),
                 verifier: a.verifier,
                 strikes: vec![0; a.slots],
                 fatal: None,
@@ -176,30 +180,21 @@ impl Pipeline {
                 _ => wire::TICK,
             };
             let woke = link.wait(timeout).map_err(anyhow::Error::from)?;
-            let e = book.ledger.envs_per_actor;
-            // A slot this round already has gets its handover with the next version's weights.
-            for k in woke.handovers.into_iter().filter(|k| !round.got[*k]) {
-                let envs = k * e..(k + 1) * e;
-                // The actor asks again in 200 ms: a failed send costs it that wait.
-                if let Err(err) = link.hand_over(k, version, envs.start, &tracker.cursors[envs]) {
-                    log(&format!("could not hand actor {k} its envs: {err}"));
-                }
-            }
-            if woke.want_weights && republished.elapsed() > wire::TICK {
-                // A remote actor joined or lost the weights on the way: send them again.
-                link.publish_weights(version, params, norm)
-                    .map_err(anyhow::Error::from)?;
-                republished = std::time::Instant::now();
-            }
+            let rollout_event = woke.rollout;
+            book.answer(
+                link,
+                woke,
+                &round,
+                (tracker, params, norm),
+                &mut republished,
+                log,
+            )?;
             if signals::stop_requested() {
                 return Err(Halt::Interrupted);
             }
             book.supervision(log)?;
             book.watch(watch, link, &round, log)?;
-            let now = std::time::Instant::now();
-            for line in book.refusals.lines(wire::Refusals::drain(), now) {
-                log(&line);
-            }
+            book.log_link(link, log);
             let mut arrived = false;
             link.receive_rollouts(|h, payload| {
                 arrived = true;
@@ -209,7 +204,7 @@ impl Pipeline {
             if let Some(why) = book.fatal.take() {
                 return Err(Halt::Failed(anyhow::anyhow!(why)));
             }
-            overtaken = match (arrived, woke.rollout) {
+            overtaken = match (arrived, rollout_event) {
                 (true, _) => None,
                 (false, true) => Some(std::time::Instant::now()),
                 (false, false) => overtaken,
@@ -222,6 +217,20 @@ impl Pipeline {
     pub fn shutdown(&mut self) {
         self.book.supervisor.shutdown();
     }
+
+    /// The frames the link's guard refused, as the summary gives them, with a last log line
+    /// for any not logged yet.
+    pub fn refused_frames(&mut self, log: &mut dyn FnMut(&str)) -> metrics::RefusedFrames {
+        let far = std::time::Instant::now() + FRAME_LOG_EVERY;
+        self.book.log_refused_frames(&self.link, far, log);
+        let [join, announcement, status, rollout] = self.link.refused_frames().counts();
+        metrics::RefusedFrames {
+            join,
+            announcement,
+            status,
+            rollout,
+        }
+    }
 }
 
 /// One version's collection: the batch so far and which slots it has.
@@ -233,7 +242,66 @@ struct Round {
     batch: Rollout,
 }
 
+/// How often the guard's refused frames are logged, at most.
+const FRAME_LOG_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
+
 impl Book {
+    /// What the learner owes its actors after waking: their envs to actors that ask for their
+    /// handover (slots this round still awaits; one it has gets its handover with the next
+    /// version's weights), and the weights again to a remote actor that asks.
+    fn answer(
+        &self,
+        link: &LearnerLink,
+        woke: wire::Woke,
+        round: &Round,
+        (tracker, params, norm): (&EnvTracker, &[f32], &Normaliser),
+        republished: &mut std::time::Instant,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<(), Halt> {
+        let (e, version) = (self.ledger.envs_per_actor, round.version);
+        for k in woke.handovers.into_iter().filter(|k| !round.got[*k]) {
+            let envs = k * e..(k + 1) * e;
+            // The actor asks again in 200 ms: a failed send costs it that wait.
+            if let Err(err) = link.hand_over(k, version, envs.start, &tracker.cursors[envs]) {
+                log(&format!("could not hand actor {k} its envs: {err}"));
+            }
+        }
+        if woke.want_weights && republished.elapsed() > wire::TICK {
+            // A remote actor joined or lost the weights on the way: send them again.
+            link.publish_weights(version, params, norm)
+                .map_err(anyhow::Error::from)?;
+            *republished = std::time::Instant::now();
+        }
+        Ok(())
+    }
+
+    /// Logs what the link refused: TLS handshakes, and the guard's frames.
+    fn log_link(&mut self, link: &LearnerLink, log: &mut dyn FnMut(&str)) {
+        let now = std::time::Instant::now();
+        for line in self.refusals.lines(wire::Refusals::drain(), now) {
+            log(&line);
+        }
+        self.log_refused_frames(link, now, log);
+    }
+
+    /// Logs the link guard's counts if they moved and the last line is [`FRAME_LOG_EVERY`] old.
+    fn log_refused_frames(
+        &mut self,
+        link: &LearnerLink,
+        now: std::time::Instant,
+        log: &mut dyn FnMut(&str),
+    ) {
+        let (last, at) = self.frames_logged;
+        if now.saturating_duration_since(at) < FRAME_LOG_EVERY {
+            return;
+        }
+        let refused = link.refused_frames();
+        if let Some(line) = refused.line(last) {
+            log(&line);
+            self.frames_logged = (refused.counts(), now);
+        }
+    }
+
     /// Places a received rollout into the round's batch, or drops it (and tells its actor to
     /// restart when its envs moved on without the learner).
     fn take(

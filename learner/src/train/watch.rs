@@ -243,7 +243,7 @@ mod tests {
                 actor: 0,
                 incarnation: 2,
                 sent,
-                reserved: 0,
+                layout_version: ganglion_wire::LAYOUT_VERSION,
                 version: 7,
             },
             beat: now,

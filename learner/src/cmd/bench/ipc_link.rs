@@ -42,7 +42,7 @@ pub fn ipc_link(floats: usize, repeats: usize, as_json: bool) -> anyhow::Result<
         .max_loaned_samples(1)
         .create()
         .map_err(|e| anyhow::anyhow!("weights publisher: {e:?}"))?;
-    let _bridge = Bridge::start(&endpoint, Side::Listen, None, Some(&run), None)?;
+    let _bridge = Bridge::start(&endpoint, Side::Listen, None, Some(&run), None, None)?;
     let mut child = Command::new(std::env::current_exe()?)
         .args(["bench", "ipc", "--link-peer", &endpoint.to_string()])
         .args(["--link-run", &run, "--floats", &floats.to_string()])
@@ -130,7 +130,7 @@ pub fn ipc_link_peer(endpoint: &str, run: &str, floats: usize) -> anyhow::Result
     wire::use_own_domain("bench_peer_");
     let endpoint: Endpoint = endpoint.parse().map_err(anyhow::Error::msg)?;
     let node = wire::node(&format!("bench-actor-{run}"))?;
-    let bridge = Bridge::start(&endpoint, Side::Connect, None, None, None)?;
+    let bridge = Bridge::start(&endpoint, Side::Connect, None, None, None, None)?;
     let sub = bridge.admit(run, || -> anyhow::Result<_> {
         wire::weights(&node, run, Limits::linked(1))?
             .subscriber_builder()
