@@ -94,14 +94,9 @@ fn serve_run(
         link.rejoined(incarnation);
     } else {
         *ports = None;
+        let reach = Reach::Linked(bridge.waker());
         let link = bridge.admit(&join.run_id, || {
-            ActorLink::open(
-                &join.run_id,
-                (slot, run.actors),
-                len,
-                incarnation,
-                Reach::Linked,
-            )
+            ActorLink::open(&join.run_id, (slot, run.actors), len, incarnation, reach)
         })?;
         *ports = Some((join.run_id.clone(), link));
     }

@@ -84,8 +84,8 @@ def watch(procs):
 def metrics(run_dir):
     with open(os.path.join(run_dir, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
-    collect = [float(r["collect_s"]) for r in rows]
-    update = [float(r["update_s"]) for r in rows]
+    collect = [float(r["perf/collect_s"]) for r in rows]
+    update = [float(r["perf/update_s"]) for r in rows]
     return collect[0], statistics.median(collect[1:]), statistics.median(update[1:])
 
 

@@ -73,18 +73,20 @@ pub struct ActorLink {
     overtaken: Option<Instant>,
     /// Reached over the link (an actor on another host).
     linked: bool,
+    /// Wakes this host's link thread after a send.
+    waker: super::Waker,
     beat: Beat,
     _node: Node<Ipc>,
 }
 
 /// Where an actor is, as its ports on the run's services see it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone)]
 pub enum Reach {
     /// On the learner's host: shared memory only.
     Local,
-    /// On another host, over the link: the services admit the links' ports, and the actor
-    /// asks for weights it waits for too long.
-    Linked,
+    /// On another host, over the link: the services admit the links' ports, the actor asks
+    /// for weights it waits for too long, and each send wakes the link (`Bridge::waker`).
+    Linked(super::Waker),
 }
 
 /// An actor's status beat, its last rollout (sent again when the learner says it is lost),
@@ -142,11 +144,14 @@ impl ActorLink {
     ) -> Result<Self, WireError> {
         let limits = match reach {
             Reach::Local => Limits::from(slots),
-            Reach::Linked => Limits::linked(slots),
+            Reach::Linked(_) => Limits::linked(slots),
         };
         let beat = Beat::start(run, slot, limits, incarnation)?;
         let mut link = Self::open_with(run, slot, limits, rollout_len, beat)?;
-        link.linked = reach == Reach::Linked;
+        if let Reach::Linked(waker) = reach {
+            link.linked = true;
+            link.waker = waker;
+        }
         Ok(link)
     }
 
@@ -227,6 +232,7 @@ impl ActorLink {
             heard_once: false,
             overtaken: None,
             linked: false,
+            waker: super::Waker::default(),
             beat,
             _node: node,
         })
@@ -327,8 +333,7 @@ impl ActorLink {
                 .asked_handover
                 .is_none_or(|t| t.elapsed() >= super::handover::ASK_EVERY)
         {
-            let ev = super::ev_handover(self.slot as usize);
-            let _ = self.notifier.notify_with_custom_event_id(ev);
+            self.notify(super::ev_handover(self.slot as usize));
             self.asked_handover = Some(Instant::now());
         }
         Ok(found)
@@ -355,8 +360,8 @@ impl ActorLink {
     fn ask_for_weights(&mut self) {
         let b = &mut self.beat;
         if self.linked && b.waiting_since.elapsed() > ASK_AFTER && b.asked.elapsed() > ASK_AFTER {
-            let _ = self.notifier.notify_with_custom_event_id(EV_WANT_WEIGHTS);
             b.asked = Instant::now();
+            self.notify(EV_WANT_WEIGHTS);
         }
     }
 
@@ -376,8 +381,15 @@ impl ActorLink {
             h.actor, h.seq, h.incarnation, h.version
         );
         s.send().map_err(iox("rollout send"))?;
-        let _ = self.notifier.notify_with_custom_event_id(EV_ROLLOUT);
+        self.notify(EV_ROLLOUT);
         Ok(())
+    }
+
+    /// Raises `ev` on `to-learner` and wakes the link, which carries it (and any sample sent
+    /// before it) to the learner at once.
+    fn notify(&self, ev: EventId) {
+        let _ = self.notifier.notify_with_custom_event_id(ev);
+        self.waker.wake();
     }
 
     /// Loans a rollout sample of this actor's rollout length.
@@ -407,7 +419,7 @@ impl ActorLink {
         self.beat.last = Some((header, loan.0.payload().to_vec()));
         let reached = loan.0.send().map_err(iox("rollout send"))?;
         self.beat.sent(&header);
-        let _ = self.notifier.notify_with_custom_event_id(EV_ROLLOUT);
+        self.notify(EV_ROLLOUT);
         Ok(reached)
     }
 }

@@ -7,8 +7,8 @@ use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link_backend::service_description::ServiceDescriptor;
 use iceoryx2_link_backend::{Reactive, WakeHandle};
 use iceoryx2_link_carrier::{Announcement, Carrier, Channel, Frame, Offer};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
 
 /// Test-only: `GANGLION_FAULT_LINK=drop:N[,N…]` makes this process's carrier drop the N-th
 /// rollout frame it receives (1-based), as a full carrier inbox would.
@@ -51,11 +51,26 @@ impl LinkFault {
     }
 }
 
+/// Wakes a process's link thread from any thread: after a local send, so the sample leaves
+/// at once instead of at the link's next tick. A no-op until the link runs.
+#[derive(Clone, Default)]
+pub struct Waker(Arc<OnceLock<WakeHandle>>);
+
+impl Waker {
+    pub fn wake(&self) {
+        if let Some(w) = self.0.get() {
+            w.signal();
+        }
+    }
+}
+
 /// The Zenoh carrier with the guard (on a learner) and the fault (in tests).
 pub(crate) struct LinkCarrier {
     pub(crate) inner: ZenohCarrier,
     pub(crate) fault: LinkFault,
     pub(crate) guard: Option<Arc<FrameGuard>>,
+    /// Given the link's wake handle when the link attaches the carrier.
+    pub(crate) waker: Waker,
 }
 
 impl Carrier for LinkCarrier {
@@ -103,6 +118,7 @@ impl Carrier for LinkCarrier {
 
 impl Reactive for LinkCarrier {
     fn attach(&mut self, wake: WakeHandle) {
+        let _ = self.waker.0.set(wake.clone());
         self.inner.attach(wake);
     }
 }

@@ -26,6 +26,8 @@ pub struct LearnerLink {
     remote: Option<(Bridge, Announcement)>,
     /// What the link's guard refused.
     refused: Arc<RefusedFrames>,
+    /// Wakes the link thread after a send (a no-op without `--listen`).
+    waker: super::Waker,
     /// Every actor's status beats (what it sent), local and remote.
     status: Subscriber<Ipc, ActorStatus, ()>,
     slots: usize,
@@ -112,9 +114,11 @@ impl LearnerLink {
                 Some((bridge, announcement))
             }
         };
+        let waker = remote.as_ref().map(|(b, _)| b.waker()).unwrap_or_default();
         Ok(LearnerLink {
             remote,
             refused,
+            waker,
             status,
             slots,
             weights,
@@ -153,9 +157,7 @@ impl LearnerLink {
 
     /// Asks the remote actor of `slot` to send its last rollout again.
     pub fn request_resend(&self, slot: usize) {
-        let _ = self
-            .notifier
-            .notify_with_custom_event_id(ev_resend(slot, self.slots));
+        self.notify(ev_resend(slot, self.slots));
     }
 
     /// What joining actors learn from now on.
@@ -179,7 +181,7 @@ impl LearnerLink {
         norm: &Normaliser,
     ) -> Result<(), WireError> {
         super::send_weights(&self.weights, self.tag, version, params, norm)?;
-        let _ = self.notifier.notify_with_custom_event_id(EV_WEIGHTS);
+        self.notify(EV_WEIGHTS);
         Ok(())
     }
 
@@ -226,6 +228,7 @@ impl LearnerLink {
         *s.user_header_mut() =
             HandoverHeader::new(self.tag, slot as u32, version, first_env, cursors.len());
         s.send().map_err(iox("handover send"))?;
+        self.waker.wake();
         Ok(())
     }
 
@@ -242,7 +245,14 @@ impl LearnerLink {
 
     /// Tells the actor of `slot` to restart (its envs are ahead of the learner's cursors).
     pub fn tell_restart(&self, slot: usize) {
-        let _ = self.notifier.notify_with_custom_event_id(ev_restart(slot));
+        self.notify(ev_restart(slot));
+    }
+
+    /// Raises `ev` on `to-actors` and wakes the link, which carries it (and any sample sent
+    /// before it) to remote actors at once.
+    fn notify(&self, ev: iceoryx2::port::event_id::EventId) {
+        let _ = self.notifier.notify_with_custom_event_id(ev);
+        self.waker.wake();
     }
 
     /// A handle that stops the actors, for the thread that supervises them.

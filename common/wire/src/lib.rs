@@ -24,6 +24,7 @@ mod remote;
 mod tls;
 
 pub use actor::{ActorLink, Heard, Reach, RolloutLoan, Weights};
+pub use carrier::Waker;
 pub use guard::{FrameKind, FrameRules, RefusedFrames};
 pub use handover::{HandoverHeader, ev_handover, handover_slot};
 pub use header::{Reject, RolloutHeader, WeightsHeader, checksum};

@@ -10,7 +10,7 @@
 //! run's CA ([`TlsFiles`]), so nothing without one joins; plain `tcp/` is for loopback, or
 //! needs `--insecure-network`.
 
-use super::carrier::{LinkCarrier, LinkFault};
+use super::carrier::{LinkCarrier, LinkFault, Waker};
 use super::guard::FrameGuard;
 use super::{TlsFiles, WireError, iox};
 use iceoryx2::service::service_name::ServiceName;
@@ -27,9 +27,18 @@ pub const JOIN: &str = "ganglion/join";
 /// How long a joining actor waits for a learner.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
 /// How often the link looks for new and gone services.
+/// How often the link looks for new and gone services at first, and after the run's services
+/// are admitted; the wait grows by half each time up to [`DISCOVER_SETTLED`]. Each look lists
+/// every service of the domain with its nodes (reading each node's details file), which at a
+/// steady 100 ms took each process's link thread about 4 % of a core.
 const DISCOVER_EVERY: Duration = Duration::from_millis(100);
-/// The longest the link thread sleeps before it moves local samples on.
-const PROPAGATE_EVERY: Duration = Duration::from_millis(2);
+/// The longest wait between two looks: a service that appears later (an actor joining a
+/// running learner) is bridged within it.
+const DISCOVER_SETTLED: Duration = Duration::from_secs(1);
+/// The longest the link thread sleeps before it moves local samples on. Rollouts, weights,
+/// handovers and events wake it at once ([`Waker`]); status beats and heartbeats, every
+/// [`TICK`](super::TICK), wait for this.
+const PROPAGATE_EVERY: Duration = Duration::from_millis(20);
 
 /// `tcp/HOST:PORT` or `tls/HOST:PORT`, checked.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -174,6 +183,11 @@ fn zenoh_config(
 pub struct Scope(Arc<Mutex<Option<String>>>);
 
 impl Scope {
+    /// The run whose services are admitted, if known yet.
+    fn run(&self) -> Option<String> {
+        self.0.lock().ok().and_then(|r| r.clone())
+    }
+
     fn admits(&self, name: &ServiceName) -> bool {
         let n = name.as_str();
         if n == JOIN {
@@ -200,6 +214,7 @@ pub struct Bridge {
     gate: Arc<Mutex<()>>,
     quit: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
+    waker: Waker,
 }
 
 impl Bridge {
@@ -230,7 +245,9 @@ impl Bridge {
             ),
             fault: LinkFault::from_env()?,
             guard: guard.map(Arc::new),
+            waker: Waker::default(),
         };
+        let waker = t.waker.clone();
         let thread = super::spawn_when_ready(
             "link",
             |detail| WireError::Link {
@@ -244,7 +261,13 @@ impl Bridge {
             gate,
             quit,
             thread: Some(thread),
+            waker,
         })
+    }
+
+    /// Wakes the link thread: call after sending a local sample or event it carries.
+    pub fn waker(&self) -> Waker {
+        self.waker.clone()
     }
 
     /// Creates the run's services with `create` and admits them to the link, with discovery
@@ -276,6 +299,7 @@ struct LinkThread {
     name: String,
     fault: LinkFault,
     guard: Option<Arc<FrameGuard>>,
+    waker: Waker,
 }
 
 impl LinkThread {
@@ -294,6 +318,7 @@ impl LinkThread {
                 inner: carrier,
                 fault: self.fault.clone(),
                 guard: self.guard.clone(),
+                waker: self.waker.clone(),
             };
             let scope = self.scope.clone();
             let mut link =
@@ -312,9 +337,15 @@ impl LinkThread {
             }
         };
         let mut discovered = Instant::now() - DISCOVER_EVERY;
+        let (mut every, mut admitted) = (DISCOVER_EVERY, self.scope.run());
         while !self.quit.load(Ordering::SeqCst) {
             let _ = wake.timed_wait(|_| {}, PROPAGATE_EVERY);
-            if discovered.elapsed() >= DISCOVER_EVERY {
+            let run = self.scope.run();
+            if run != admitted {
+                (every, admitted) = (DISCOVER_EVERY, run);
+            }
+            if discovered.elapsed() >= every {
+                every = (every * 3 / 2).min(DISCOVER_SETTLED);
                 let _paused = self.gate.lock();
                 let _ = link.discover();
                 discovered = Instant::now();
