@@ -73,13 +73,10 @@ pub struct Target {
 impl Target {
     pub fn rollout_frame(&self, m: &mut Mutator) -> Vec<u8> {
         let (good, floats) = self.rollout;
+        let actor = m.below(self.slots) as u32;
         let good = RolloutHeader {
-            actor: m.below(self.slots) as u32,
-            first_env: 0,
-            ..good
-        };
-        let good = RolloutHeader {
-            first_env: good.actor * good.n_envs,
+            actor,
+            first_env: actor * good.n_envs,
             ..good
         };
         let with = |h: RolloutHeader, floats: usize| {
