@@ -278,3 +278,39 @@ fn pr2_observation_sets_share_their_numbers() {
     }
     assert!(EnvSpec::new(EnvKind::Centipede, Some(ObsSet::Broadcast)).is_err());
 }
+
+#[test]
+fn gymnasium_set_is_flat_serves_mlp_and_graph_policies_refuse_it() {
+    use ganglion_common::env::{EnvSpec, ObsSet, robot_file};
+    use ganglion_common::policy::{Policy, PolicyKind, PolicySpec};
+    let hopper = robot_file::shipped()
+        .into_iter()
+        .find(|f| f.path.ends_with("hopper.xml"))
+        .expect("hopper is shipped");
+    let spec = EnvSpec::with_robot(EnvKind::Locomotion, Some(ObsSet::Gymnasium), Some(hopper))
+        .expect("locomotion offers gymnasium");
+    let mut env = spec.make();
+    env.reset(3);
+    // Gymnasium's Hopper-v5: qpos[1:] (5) + qvel (6), all in the root's slice.
+    assert_eq!(env.layout().dim, 11);
+    assert!(env.layout().flat);
+    assert_eq!(env.layout().nodes[0].width, 11);
+    let (qpos, qvel) = env.mujoco_state();
+    assert_eq!(
+        &env.obs()[..5],
+        &qpos[1..].iter().map(|&q| q as f32).collect::<Vec<_>>()[..]
+    );
+    assert_eq!(env.obs()[5..].len(), qvel.len());
+    assert!(Policy::for_env(PolicySpec::of(PolicyKind::Mlp, 16), &*env).is_ok());
+    for kind in [PolicyKind::NerveNet, PolicyKind::Individual] {
+        let err = Policy::for_env(PolicySpec::of(kind, 16), &*env).expect_err("graph policy");
+        assert!(err.contains("flat"), "{err}");
+    }
+    // A state set from MuJoCo's coordinates reads back, and a wrong length is refused.
+    env.set_mujoco_state(&qpos, &qvel).expect("valid state");
+    assert_eq!(env.mujoco_state().0.len(), qpos.len());
+    assert!(matches!(
+        env.set_mujoco_state(&qpos[1..], &qvel),
+        Err(EnvError::StateLength { what: "qpos", .. })
+    ));
+}

@@ -52,6 +52,12 @@ fn dynamics_we_do_not_simulate_are_refused_with_their_line() {
         &["bad.xml:5", "<equality>", "equality constraints"],
     );
     check(
+        &format!(
+            "<mujoco>\n{body}\n<contact>\n<exclude body1=\"b\" body2=\"b\"/></contact>\n</mujoco>"
+        ),
+        &["bad.xml:5", "<contact>", "<exclude>", "not supported"],
+    );
+    check(
         &format!("<mujoco>\n<option density=\"1.2\"/>\n{body}\n</mujoco>"),
         &["bad.xml:2", "<option>", "fluid drag"],
     );

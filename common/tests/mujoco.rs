@@ -8,6 +8,9 @@
 //! `$GANGLION_PYTHON`). Without it the test fails; `GANGLION_SKIP_MUJOCO=1` skips it for a
 //! local run (CI never sets it).
 
+#[path = "mujoco/contacts.rs"]
+mod contacts;
+
 use ganglion_common::robot::{FrictionRule, Robot, Sim, SimSettings};
 use serde_json::Value;
 use std::path::PathBuf;
@@ -25,27 +28,35 @@ const ROBOTS: [&str; 8] = [
 ];
 
 fn reference(files: &[PathBuf]) -> Option<Value> {
+    let args: Vec<String> = std::iter::once("16".to_string())
+        .chain(files.iter().map(|f| f.display().to_string()))
+        .collect();
+    python_json("mujoco_reference.py", &args)
+}
+
+/// Runs `tests/py/SCRIPT ARGS…` and parses its JSON; `None` only when the MuJoCo comparison is
+/// skipped on purpose.
+fn python_json(script: &str, args: &[String]) -> Option<Value> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let python = std::env::var("GANGLION_PYTHON").unwrap_or_else(|_| "python3".into());
     // MuJoCo writes its warnings (settotalmass is deprecated) to MUJOCO_LOG.TXT in the
     // working folder: keep that out of the source tree.
     let out = Command::new(&python)
         .current_dir(std::env::temp_dir())
-        .arg(root.join("tests/py/mujoco_reference.py"))
-        .arg("16")
-        .args(files)
+        .arg(root.join("tests/py").join(script))
+        .args(args)
         .output();
     let skip = std::env::var_os("GANGLION_SKIP_MUJOCO").is_some();
     match out {
         Ok(o) if o.status.success() => {
-            Some(serde_json::from_slice(&o.stdout).expect("mujoco_reference.py prints JSON"))
+            Some(serde_json::from_slice(&o.stdout).expect("the reference script prints JSON"))
         }
         _ if skip => {
             eprintln!("GANGLION_SKIP_MUJOCO is set: the MuJoCo comparison is skipped");
             None
         }
         Ok(o) => panic!(
-            "{python} tests/py/mujoco_reference.py failed (pip install -r tests/py/requirements.txt, or GANGLION_SKIP_MUJOCO=1 to skip locally): {}",
+            "{python} tests/py/{script} failed (pip install -r tests/py/requirements.txt, or GANGLION_SKIP_MUJOCO=1 to skip locally): {}",
             String::from_utf8_lossy(&o.stderr)
                 .lines()
                 .last()
@@ -161,4 +172,47 @@ fn robots_match_mujoco() {
         check_bodies(name, &robot, r);
         check_states(name, &robot, r);
     }
+}
+
+#[test]
+fn collision_pairs_and_contacts_match_mujoco() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets");
+    let mut robots = vec![];
+    let mut args = vec![];
+    for (file, slides) in contacts::ROBOTS.iter().copied().chain([("pr2.xml", false)]) {
+        let path = dir.join(file);
+        let text = std::fs::read_to_string(&path).expect("shipped robot");
+        let robot = Robot::from_mjcf(&text, file).unwrap_or_else(|e| panic!("{e}"));
+        let skip = if file == "pr2.xml" {
+            0
+        } else {
+            contacts::frame_skip(&robot, &text)
+        };
+        let flag = if slides { "@slide" } else { "" };
+        args.push(format!("{}@{skip}{flag}", path.display()));
+        robots.push((file, path, robot, slides, skip));
+    }
+    let Some(refs) = python_json("mujoco_contacts.py", &args) else {
+        return;
+    };
+    let mut failures = vec![];
+    for (file, path, robot, slides, skip) in &robots {
+        let r = &refs[path.display().to_string()];
+        assert_eq!(
+            contacts::pairs_of(robot),
+            contacts::mujoco_pairs(r),
+            "{file}: the collision pairs differ from MuJoCo's filter"
+        );
+        if *skip == 0 {
+            continue;
+        }
+        let rest = nums(&r["rest"]);
+        let rows = contacts::measure(file, robot, *slides, &rest, *skip, r);
+        failures.extend(contacts::check(file, &rows));
+    }
+    assert!(
+        failures.is_empty(),
+        "contact parity:\n{}",
+        failures.join("\n")
+    );
 }

@@ -35,6 +35,17 @@ fn stem(path: &str) -> String {
     name.trim_end_matches(".xml").to_string()
 }
 
+/// How `make(robot=)` names the robot file labelled `path`: a shipped robot's name, else the
+/// path.
+pub fn robot_arg(path: &str) -> String {
+    let shipped = robot_file::shipped().iter().any(|f| f.path == path);
+    if shipped {
+        stem(path)
+    } else {
+        path.to_string()
+    }
+}
+
 /// `robot` as a shipped robot's name, else as an MJCF file's path.
 fn robot(name_or_path: &str) -> PyResult<&'static RobotFile> {
     if let Some(f) = robot_file::shipped()
@@ -233,6 +244,54 @@ impl Env {
         self.env().link_poses(&mut poses);
         poses_array(py, &poses)
     }
+    /// The MJCF text of the robot (what MuJoCo's renderer loads).
+    #[getter]
+    fn mjcf(&self) -> String {
+        match self.spec.robot_file() {
+            Some(f) => f.text.clone(),
+            None if self.spec.kind == EnvKind::Pr2 => ganglion_common::robot::PR2_XML.into(),
+            None => ganglion_common::robot::CENTIPEDE_XML.into(),
+        }
+    }
+
+    /// The state as MuJoCo's (qpos, qvel), float64: a free root's position and quaternion
+    /// (w, x, y, z), its linear velocity in the world and angular velocity in the body frame,
+    /// then every hinge and slide in file order.
+    fn mujoco_state<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (qpos, qvel) = self.env().mujoco_state();
+        (PyArray1::from_vec(py, qpos), PyArray1::from_vec(py, qvel))
+    }
+
+    /// Puts the robot in MuJoCo's state (qpos, qvel), as Gymnasium's `MujocoEnv.set_state`;
+    /// the episode goes on from there. `ValueError` for a wrong length or a non-finite value.
+    fn set_state(
+        &mut self,
+        qpos: PyReadonlyArray1<'_, f64>,
+        qvel: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let contiguous = |a: &PyReadonlyArray1<'_, f64>, what: &str| {
+            a.as_slice()
+                .map(<[f64]>::to_vec)
+                .map_err(|_| value_error(format!("{what} must be a contiguous float64 array")))
+        };
+        let (qpos, qvel) = (contiguous(&qpos, "qpos")?, contiguous(&qvel, "qvel")?);
+        self.env_mut()
+            .set_mujoco_state(&qpos, &qvel)
+            .map_err(env_error)?;
+        self.started = true;
+        Ok(())
+    }
+
+    /// The last step's reward terms by Gymnasium's names (`reward_forward`, `reward_ctrl`,
+    /// …; costs negative); empty for tasks that do not split their reward.
+    #[getter]
+    fn reward_terms(&self) -> Vec<(&'static str, f32)> {
+        self.env().reward_terms()
+    }
+
     /// The joint graph: nodes (name, type, actuator, joint, parent, observation slice and
     /// fields), edges as (parent, child), and the node types.
     #[getter]

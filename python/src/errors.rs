@@ -30,9 +30,11 @@ create_exception!(
 pub fn env_error(e: EnvError) -> PyErr {
     match e {
         EnvError::EpisodeOver => EpisodeOverError::new_err(e.to_string()),
-        EnvError::ActionLength { .. } | EnvError::ActionNotFinite { .. } => {
-            PyValueError::new_err(e.to_string())
-        }
+        EnvError::ActionLength { .. }
+        | EnvError::ActionNotFinite { .. }
+        | EnvError::StateLength { .. }
+        | EnvError::StateNotFinite { .. }
+        | EnvError::ZeroQuaternion => PyValueError::new_err(e.to_string()),
     }
 }
 

@@ -114,6 +114,15 @@ impl Policy {
     fn obs_set(&self) -> &'static str {
         self.trained.env.obs.name()
     }
+    /// The robot of a generic task, as `ganglion.make(..., robot=)` takes it: a shipped
+    /// robot's name, else the file's path (None for pr2 and centipede).
+    #[getter]
+    fn robot(&self) -> Option<String> {
+        self.trained
+            .env
+            .robot_file()
+            .map(|f| crate::env::robot_arg(&f.path))
+    }
     #[getter]
     fn obs_dim(&self) -> usize {
         self.trained.policy.obs_dim

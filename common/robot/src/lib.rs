@@ -5,6 +5,7 @@
 
 mod articulation;
 mod centipede_gen;
+pub mod collision;
 pub mod frame;
 mod graph;
 mod mjcf;

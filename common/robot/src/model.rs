@@ -96,6 +96,8 @@ pub enum Shape {
 #[derive(Clone, Debug)]
 pub struct Geom {
     pub name: String,
+    /// Whether the file names it (`name` is `geom<i>` otherwise).
+    pub named: bool,
     pub body: usize,
     /// Offset in the body frame, metres.
     pub pos: [f64; 3],
@@ -110,6 +112,8 @@ pub struct Geom {
     pub conaffinity: u32,
     /// MuJoCo's contact dimensionality: 1 is frictionless, 3 and more have friction.
     pub condim: u32,
+    /// MuJoCo's contact `margin`, metres: contacts act from this distance on.
+    pub margin: f64,
     pub rgba: [f32; 4],
 }
 

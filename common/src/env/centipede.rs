@@ -130,6 +130,12 @@ impl Centipede {
         self.write_obs();
     }
 
+    /// After [`Env::set_mujoco_state`]: no contact yet, and the observation of the new state.
+    fn state_was_set(&mut self) {
+        self.cfrc.iter_mut().for_each(|w| *w = [0.0; 6]);
+        self.write_obs();
+    }
+
     fn sample_init(&self, rng: &mut Rng) -> SimInit {
         let robot = &self.core.robot;
         let n = robot.hinges.len();

@@ -56,6 +56,36 @@ impl Core {
         self.done = false;
     }
 
+    /// Rebuilds the world in the state MuJoCo's `qpos` and `qvel` describe, keeping the step
+    /// count; the episode can be stepped afterwards. Refused with the state unchanged.
+    pub fn set_mujoco_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
+        let (nq, nv) = self.robot.mujoco_dims();
+        for (what, v, n) in [("qpos", qpos, nq), ("qvel", qvel, nv)] {
+            if v.len() != n {
+                return Err(EnvError::StateLength {
+                    what,
+                    expected: n,
+                    got: v.len(),
+                });
+            }
+            if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(EnvError::StateNotFinite { what, index, value });
+            }
+        }
+        let mut qpos = qpos.to_vec();
+        if self.robot.articulation.free_base {
+            let norm = qpos[3..7].iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                return Err(EnvError::ZeroQuaternion);
+            }
+            qpos[3..7].iter_mut().for_each(|x| *x /= norm);
+        }
+        let t = self.t;
+        self.rebuild(&self.robot.init_from_mujoco(&qpos, qvel));
+        self.t = t;
+        Ok(())
+    }
+
     /// Refuses a wrong-length or non-finite action, or a step after the episode ended.
     pub fn check(&self, action: &[f32]) -> Result<(), EnvError> {
         if self.done {
@@ -214,6 +244,14 @@ macro_rules! env_common {
         }
         fn sim_settings(&self) -> crate::robot::SimSettings {
             self.core.settings
+        }
+        fn mujoco_state(&self) -> (Vec<f64>, Vec<f64>) {
+            self.core.sim.mujoco_state(&self.core.robot)
+        }
+        fn set_mujoco_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
+            self.core.set_mujoco_state(qpos, qvel)?;
+            self.state_was_set();
+            Ok(())
         }
     };
 }

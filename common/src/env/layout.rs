@@ -19,6 +19,9 @@ pub struct ObsLayout {
     pub nodes: Vec<NodeSlice>,
     /// Total width of the flat observation.
     pub dim: usize,
+    /// The observation is one flat vector in another simulator's order (all of it in the
+    /// root's slice), not sliced per node: only `mlp` policies take it.
+    pub flat: bool,
 }
 
 impl ObsLayout {
@@ -44,7 +47,24 @@ impl ObsLayout {
                 s
             })
             .collect();
-        ObsLayout { nodes, dim: offset }
+        ObsLayout {
+            nodes,
+            dim: offset,
+            flat: false,
+        }
+    }
+
+    /// A flat observation with `fields` in order, all in the root's slice (see `flat`).
+    pub fn flat(graph: &JointGraph, fields: Vec<(&'static str, usize)>) -> Self {
+        let mut layout = Self::new(graph, |id| {
+            if id.index() == 0 {
+                fields.clone()
+            } else {
+                vec![]
+            }
+        });
+        layout.flat = true;
+        layout
     }
 
     /// Coordinates that share normalisation statistics: for each node type and each position

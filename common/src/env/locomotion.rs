@@ -4,7 +4,9 @@
 //! qpos and qvel (and the clipped contact wrench of its link when the task has a contact
 //! cost); the root gets the free root's height, orientation (w, x, y, z) and velocity (linear
 //! in the world, angular in the root frame), or the planar root's joint positions except the
-//! forward slide and its velocities, plus the root link's contact wrench likewise.
+//! forward slide and its velocities, plus the root link's contact wrench likewise. The
+//! `gymnasium` set is instead Gymnasium v5's flat vector: MuJoCo's qpos without the forward
+//! coordinates, then qvel (see [`ObsSet::describe`]).
 
 use super::core::{Core, env_common, put};
 use super::locomotion_config::{LocomotionConfig, VelNoise, root_body_name};
@@ -31,6 +33,11 @@ pub struct Locomotion {
     node_link: Vec<usize>,
     cfrc: Vec<[f32; 6]>,
     obs: Vec<f32>,
+    obs_set: ObsSet,
+    /// The `gymnasium` set: the qpos entries it leaves out (the forward coordinates).
+    gym_skip: Vec<usize>,
+    /// The last step's reward terms, by Gymnasium's names.
+    terms: Vec<(&'static str, f32)>,
 }
 
 /// A body by name, as (link, frame in link); `what` names it in the error.
@@ -43,7 +50,7 @@ fn body_frame(robot: &Robot, name: &str, what: &str) -> Result<(usize, Frame), S
 }
 
 impl Locomotion {
-    pub fn new(robot: Arc<Robot>, cfg: LocomotionConfig) -> Result<Self, String> {
+    pub fn new(robot: Arc<Robot>, cfg: LocomotionConfig, obs_set: ObsSet) -> Result<Self, String> {
         let main = body_frame(&robot, &cfg.main_body, "locomotion main body")?;
         let health = cfg
             .health_bodies
@@ -80,24 +87,35 @@ impl Locomotion {
             .collect();
         let free = robot.articulation.free_base;
         let contact = cfg.contact_cost > 0.0;
+        let gym_skip: Vec<usize> = if free {
+            vec![0, 1]
+        } else {
+            root_dofs.iter().copied().filter(is_forward).collect()
+        };
         let (nq, nv) = (root_obs_q.len(), root_dofs.len());
-        let layout = ObsLayout::new(&robot.graph, |id| {
-            let mut f = match robot.graph.nodes()[id.index()].ty {
-                NodeType::Root if free => vec![
-                    ("z", 1),
-                    ("quat_wxyz", 4),
-                    ("linvel", 3),
-                    ("angvel_local", 3),
-                ],
-                NodeType::Root => vec![("root_qpos", nq), ("root_qvel", nv)],
-                NodeType::Joint => vec![("qpos", 1), ("qvel", 1)],
-            };
-            f.retain(|x| x.1 > 0);
-            if contact {
-                f.push(("cfrc", 6));
-            }
-            f
-        });
+        let (mj_nq, mj_nv) = robot.mujoco_dims();
+        let gym_fields = vec![("qpos", mj_nq - gym_skip.len()), ("qvel", mj_nv)];
+        let layout = if obs_set == ObsSet::Gymnasium {
+            ObsLayout::flat(&robot.graph, gym_fields)
+        } else {
+            ObsLayout::new(&robot.graph, |id| {
+                let mut f = match robot.graph.nodes()[id.index()].ty {
+                    NodeType::Root if free => vec![
+                        ("z", 1),
+                        ("quat_wxyz", 4),
+                        ("linvel", 3),
+                        ("angvel_local", 3),
+                    ],
+                    NodeType::Root => vec![("root_qpos", nq), ("root_qvel", nv)],
+                    NodeType::Joint => vec![("qpos", 1), ("qvel", 1)],
+                };
+                f.retain(|x| x.1 > 0);
+                if contact {
+                    f.push(("cfrc", 6));
+                }
+                f
+            })
+        };
         let settings = SimSettings {
             dt: model.timestep as f32,
             solver_iterations: cfg.solver_iterations,
@@ -118,6 +136,9 @@ impl Locomotion {
             node_link,
             cfrc: vec![[0.0; 6]; n_links],
             obs,
+            obs_set,
+            gym_skip,
+            terms: Vec::new(),
         };
         env.write_obs();
         Ok(env)
@@ -198,7 +219,32 @@ impl Locomotion {
         }
     }
 
+    /// After [`Env::set_mujoco_state`]: no contact yet, and the observation of the new state.
+    fn state_was_set(&mut self) {
+        self.cfrc.iter_mut().for_each(|w| *w = [0.0; 6]);
+        self.write_obs();
+    }
+
+    /// Gymnasium v5's observation: qpos without the forward coordinates, then qvel (clipped
+    /// where Gymnasium clips it).
+    fn write_gymnasium_obs(&mut self) {
+        let (qpos, qvel) = self.core.sim.mujoco_state(&self.core.robot);
+        let clip = self.cfg.qvel_clip.unwrap_or(f32::INFINITY);
+        let kept = qpos
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !self.gym_skip.contains(i))
+            .map(|(_, &q)| q as f32);
+        let vel = qvel.iter().map(|&v| (v as f32).clamp(-clip, clip));
+        for (o, x) in self.obs.iter_mut().zip(kept.chain(vel)) {
+            *o = x;
+        }
+    }
+
     fn write_obs(&mut self) {
+        if self.obs_set == ObsSet::Gymnasium {
+            return self.write_gymnasium_obs();
+        }
         let robot = self.core.robot.clone();
         let sim = &self.core.sim;
         let mut at = 0;
@@ -240,7 +286,11 @@ impl Env for Locomotion {
         EnvKind::Locomotion
     }
     fn obs_set(&self) -> ObsSet {
-        ObsSet::NerveNet
+        self.obs_set
+    }
+
+    fn reward_terms(&self) -> Vec<(&'static str, f32)> {
+        self.terms.clone()
     }
 
     fn reset(&mut self, seed: u64) {
@@ -270,9 +320,16 @@ impl Env for Locomotion {
         self.write_obs();
         let healthy = self.healthy();
         let c = &self.cfg;
+        let survive = if healthy { c.healthy_reward } else { 0.0 };
         let reward =
             c.forward_weight * w.forward - c.ctrl_cost * w.ctrl - c.contact_cost * w.contact
-                + if healthy { c.healthy_reward } else { 0.0 };
+                + survive;
+        self.terms = vec![
+            ("reward_forward", c.forward_weight * w.forward),
+            ("reward_ctrl", -c.ctrl_cost * w.ctrl),
+            ("reward_contact", -c.contact_cost * w.contact),
+            ("reward_survive", survive),
+        ];
         let terminated = c.terminate_when_unhealthy && !healthy;
         Ok(self.core.finish(reward, terminated, c.max_steps))
     }

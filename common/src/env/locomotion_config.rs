@@ -44,6 +44,8 @@ pub struct LocomotionConfig {
     pub max_steps: usize,
     /// rapier solver iterations per physics step (default 1, as the built-in tasks).
     pub solver_iterations: usize,
+    /// The `gymnasium` observation clips qvel to ±this (Gymnasium's Hopper and Walker2d: 10).
+    pub qvel_clip: Option<f32>,
 }
 
 impl LocomotionConfig {
@@ -67,6 +69,7 @@ impl LocomotionConfig {
             frame_skip,
             max_steps: 1000,
             solver_iterations: 1,
+            qvel_clip: None,
         };
         match preset {
             // Gymnasium v5: ant_v5.py, half_cheetah_v5.py, hopper_v5.py, walker2d_v5.py.
@@ -88,11 +91,13 @@ impl LocomotionConfig {
                 healthy_z: (0.7, f32::INFINITY),
                 healthy_angle: Some((-0.2, 0.2)),
                 healthy_state_max: Some(100.0),
+                qvel_clip: Some(10.0),
                 ..gym(1e-3, 4)
             },
             Preset::Walker2d => LocomotionConfig {
                 healthy_z: (0.8, 2.0),
                 healthy_angle: Some((-1.0, 1.0)),
+                qvel_clip: Some(10.0),
                 ..gym(1e-3, 4)
             },
             // NerveNet's centipede_env.py: coefficients scale with 4 / legs.
@@ -153,6 +158,7 @@ impl LocomotionConfig {
             frame_skip,
             max_steps: 1000,
             solver_iterations: 1,
+            qvel_clip: None,
         }
     }
 }

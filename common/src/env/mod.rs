@@ -92,6 +92,20 @@ pub enum EnvError {
     ActionNotFinite { index: usize, value: f32 },
     #[error("the episode is over; call reset first")]
     EpisodeOver,
+    #[error("{what} has {got} values; this robot's MuJoCo model has {expected}")]
+    StateLength {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{what}[{index}] is {value}, not a finite number")]
+    StateNotFinite {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
+    #[error("qpos[3..7] is the free root's quaternion (w, x, y, z) and cannot be zero")]
+    ZeroQuaternion,
 }
 
 crate::named_enum! {
@@ -129,7 +143,8 @@ impl EnvKind {
             EnvKind::Pr2 | EnvKind::Reach => {
                 &[ObsSet::Jacobian, ObsSet::Broadcast, ObsSet::NerveNet]
             }
-            EnvKind::Centipede | EnvKind::Locomotion => &[ObsSet::NerveNet],
+            EnvKind::Centipede => &[ObsSet::NerveNet],
+            EnvKind::Locomotion => &[ObsSet::NerveNet, ObsSet::Gymnasium],
         }
     }
 
@@ -151,6 +166,9 @@ crate::named_enum! {
         /// `broadcast`, and every joint also observes how it moves the end point (pr2: J_u
         /// and J_u · (target − end)).
         Jacobian = "jacobian",
+        /// Gymnasium v5's flat observation (locomotion): MuJoCo's qpos without the forward
+        /// coordinates, then qvel. For `mlp` policies that cross between the simulators.
+        Gymnasium = "gymnasium",
     }
 }
 
@@ -158,6 +176,10 @@ impl ObsSet {
     /// One paragraph on what the set gives each node of `kind`, and what it means for learning.
     pub fn describe(self, kind: EnvKind) -> &'static str {
         match (kind, self) {
+            // Offered by locomotion only (`EnvKind::obs_sets`).
+            (_, ObsSet::Gymnasium) => {
+                "Gymnasium v5's flat observation, in MuJoCo's order: qpos without the root's forward coordinates (x; and y on a free root), then qvel (clipped to ±10 on hopper and walker2d); ant without cfrc_ext (Ant-v5 with include_cfrc_ext_in_observation=False, 27 wide). Flat, not sliced per node: for mlp policies, and the same vector a policy trained in Gymnasium's MuJoCo env takes."
+            }
             (EnvKind::Pr2, ObsSet::NerveNet) => {
                 "joints: angle, velocity; root: end point, target, target − end (NerveNet's convention). With T = 4 propagation steps on the 8-node chain the root's information never reaches the wrist joints, so this set is offered but not used in the grids."
             }
@@ -286,7 +308,7 @@ impl EnvSpec {
                 if let Some(t) = self.task {
                     cfg = t.locomotion(cfg);
                 }
-                Box::new(Locomotion::new(f.robot.clone(), cfg).map_err(err)?)
+                Box::new(Locomotion::new(f.robot.clone(), cfg, self.obs).map_err(err)?)
             }
             (EnvKind::Reach, Some(f)) => {
                 let mut cfg = ReachConfig {
@@ -363,6 +385,19 @@ pub trait Env: Send {
     /// The task's own progress measure: pr2, the end-to-target distance in metres;
     /// centipede, the front torso's x in metres.
     fn task_metric(&self) -> f32;
+
+    /// The state as MuJoCo's `qpos` and `qvel` (see [`crate::robot::Sim::mujoco_state`]).
+    fn mujoco_state(&self) -> (Vec<f64>, Vec<f64>);
+    /// Puts the robot in the state MuJoCo's `qpos` and `qvel` describe, as Gymnasium's
+    /// `MujocoEnv.set_state`: the episode goes on from there with its step count kept, and the
+    /// observation is that state's. Refused (state unchanged) for a wrong length or a
+    /// non-finite value.
+    fn set_mujoco_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError>;
+    /// The terms of the last step's reward, by Gymnasium's names (`reward_forward`,
+    /// `reward_ctrl`, …; costs negative); empty where the task does not split its reward.
+    fn reward_terms(&self) -> Vec<(&'static str, f32)> {
+        Vec::new()
+    }
 
     /// Node `node`'s slice of the observation.
     fn node_obs(&self, node: NodeId) -> &[f32] {

@@ -148,6 +148,11 @@ impl Reach {
         self.write_obs();
     }
 
+    /// After [`Env::set_mujoco_state`]: the observation of the new state.
+    fn state_was_set(&mut self) {
+        self.write_obs();
+    }
+
     /// Where the end point is at joint angles `q`.
     pub fn end_at(&self, q: &[f64]) -> [f32; 3] {
         let init = SimInit {
@@ -210,7 +215,10 @@ fn fields(obs: ObsSet, ty: NodeType) -> Vec<(&'static str, usize)> {
     match (ty, obs) {
         (NodeType::Root, ObsSet::Jacobian) => root_task.to_vec(),
         (NodeType::Root, _) => [&root_task[..], &[("end_to_target", 3)]].concat(),
-        (NodeType::Joint, ObsSet::NerveNet) => vec![("angle", 1), ("velocity", 1)],
+        // `gymnasium` is locomotion's only (`EnvKind::obs_sets`); it never reaches a reach task.
+        (NodeType::Joint, ObsSet::NerveNet | ObsSet::Gymnasium) => {
+            vec![("angle", 1), ("velocity", 1)]
+        }
         (NodeType::Joint, ObsSet::Broadcast) => {
             vec![("angle", 1), ("velocity", 1), ("end_to_target", 3)]
         }

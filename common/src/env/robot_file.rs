@@ -68,6 +68,8 @@ impl Preset {
 pub struct RobotFile {
     /// The path as given.
     pub path: String,
+    /// The MJCF text it was loaded from (MuJoCo's renderer loads the same model).
+    pub text: String,
     pub robot: Arc<Robot>,
     pub preset: Preset,
 }
@@ -88,7 +90,8 @@ pub fn load(path: &Path) -> Result<&'static RobotFile, RobotError> {
         })
     })?;
     let robot = Robot::from_mjcf(&text, &key)?;
-    Ok(intern(key, robot, Preset::of(&text)))
+    let preset = Preset::of(&text);
+    Ok(intern(key, text, robot, preset))
 }
 
 /// The shipped ant, which `--task locomotion` runs without `--robot`.
@@ -127,15 +130,16 @@ fn builtin(label: &str, text: &str) -> &'static RobotFile {
         return r;
     }
     let robot = Robot::from_mjcf(text, label).expect("the shipped robots are valid");
-    intern(label.to_string(), robot, Preset::of(text))
+    intern(label.to_string(), text.to_string(), robot, Preset::of(text))
 }
 
-fn intern(key: String, robot: Robot, preset: Preset) -> &'static RobotFile {
+fn intern(key: String, text: String, robot: Robot, preset: Preset) -> &'static RobotFile {
     let map = LOADED.get_or_init(Default::default);
     let mut guard = map.lock().unwrap_or_else(|e| e.into_inner());
     guard.entry(key.clone()).or_insert_with(|| {
         Box::leak(Box::new(RobotFile {
             path: key,
+            text,
             robot: Arc::new(robot),
             preset,
         }))

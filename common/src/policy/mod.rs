@@ -139,6 +139,12 @@ impl Policy {
         if spec.k == 0 {
             return Err("feature dimension must be at least 1".into());
         }
+        if obs.flat && spec.kind != PolicyKind::Mlp {
+            return Err(format!(
+                "{} needs an observation sliced per node; this set is flat (another simulator's order), so it serves --policy mlp only",
+                spec.kind
+            ));
+        }
         if spec.sharing == HeadSharing::PerType && spec.kind != PolicyKind::Individual {
             return Err(format!(
                 "--head-sharing per-type is for individual; {} has no per-joint heads",

@@ -2,7 +2,7 @@
 
 use ganglion_common::env::{Env, EnvSpec};
 use ganglion_common::policy::{Policy, PolicySpec};
-use ganglion_common::robot::NodeType;
+use ganglion_common::robot::{NodeType, collision};
 use serde_json::json;
 
 pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow::Result<()> {
@@ -38,6 +38,23 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     if let Some(f) = env_spec.robot_file() {
         println!("robot {} (defaults: {})", f.path, f.preset.name());
     }
+    let pairs = collision_labels(env.as_ref());
+    println!(
+        "{} geom pairs may touch (MuJoCo's contype/conaffinity and weld filter){}",
+        pairs.len(),
+        if pairs.len() <= 12 {
+            format!(
+                ": {}",
+                pairs
+                    .iter()
+                    .map(|[a, b]| format!("{a}–{b}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } else {
+            "; --json lists them".into()
+        }
+    );
     println!(
         "observation set {}: {}",
         env_spec.obs,
@@ -100,6 +117,20 @@ pub fn run(env_spec: EnvSpec, spec: Option<PolicySpec>, as_json: bool) -> anyhow
     Ok(())
 }
 
+/// The geom pairs MuJoCo's filter lets touch, each as two names (`name`, else `BODY#i`).
+fn collision_labels(env: &dyn Env) -> Vec<[String; 2]> {
+    let model = &env.robot().model;
+    collision::collision_pairs(model)
+        .into_iter()
+        .map(|(a, b)| {
+            [
+                collision::geom_label(model, a),
+                collision::geom_label(model, b),
+            ]
+        })
+        .collect()
+}
+
 fn to_json(env: &dyn Env, env_spec: EnvSpec) -> serde_json::Value {
     let model = &env.robot().model;
     let bodies: Vec<_> = (1..model.bodies.len())
@@ -145,5 +176,6 @@ fn to_json(env: &dyn Env, env_spec: EnvSpec) -> serde_json::Value {
         "preset": env_spec.robot_file().map(|f| f.preset.name()),
         "total_mass": model.total_mass(),
         "bodies": bodies,
+        "collision_pairs": collision_labels(env),
     })
 }

@@ -406,7 +406,7 @@ fn fresh(args: &TrainArgs) -> anyhow::Result<Setup> {
     let r = &run_file.run;
     let (env_spec, spec) = (run_file.env_spec()?, run_file.spec());
     let env = env_spec.make();
-    let policy = Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("feature_dim: {e}"))?;
+    let policy = Policy::for_env(spec, &*env).map_err(|e| anyhow::anyhow!("policy: {e}"))?;
     let dir = args
         .run_dir
         .clone()

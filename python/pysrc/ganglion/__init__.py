@@ -7,6 +7,8 @@ graph policies, all running in Rust.
 - ``ganglion.sb3.VecEnv``: the same as a subclass of Stable-Baselines3's ``VecEnv``.
 - ``ganglion.vector.VectorEnv``: the same as a Gymnasium 1.x ``VectorEnv`` (same-step autoreset).
 - ``ganglion.Policy.load(checkpoint)``: a policy trained by ``ganglion-learner train``.
+- ``ganglion.render_episode(checkpoint, "episode.mp4", seed=0)``: one episode's frames, drawn
+  by MuJoCo's renderer (``pip install './python[mujoco]'``; ``make(..., render_mode="rgb_array")``).
 
 A seed gives the same episode here as in Rust: ``make("pr2").reset(seed=S)`` is
 ``ganglion-learner rollout --env pr2 --seed S``.
@@ -43,12 +45,17 @@ __all__ = [
     "robot_names",
     "__version__",
     "REVISION",
+    "render_episode",
 ]
 
 
 def __getattr__(name):
     # ganglion.sb3 and ganglion.vector import their frameworks only when asked for.
-    if name in ("sb3", "vector"):
+    if name == "render_episode":
+        from ganglion.render import render_episode
+
+        return render_episode
+    if name in ("sb3", "vector", "render"):
         import importlib
 
         return importlib.import_module(f"ganglion.{name}")

@@ -28,7 +28,7 @@ def register_all() -> None:
 
 
 def make(env: str, obs: str | None = None, robot: str | None = None, render_mode: str | None = None,
-         **task: Any) -> gymnasium.Env:
+         width: int = 480, height: int = 360, **task: Any) -> gymnasium.Env:
     """A ``gymnasium.Env`` of task ``env`` with observation set ``obs`` (the task's default when
     None; see ``ganglion.obs_sets(env)``). ``env`` is "pr2" or "centipede" (built-in robots), or
     the generic "locomotion" or "reach" on ``robot``: a shipped robot's name
@@ -37,6 +37,12 @@ def make(env: str, obs: str | None = None, robot: str | None = None, render_mode
     ``gymnasium.make`` (so it has a spec and Gymnasium's order and API checks;
     ``env.unwrapped`` is the :class:`GanglionEnv`).
 
+    ``render_mode="rgb_array"`` draws frames with MuJoCo's own renderer (``width`` × ``height``;
+    needs ``pip install './python[mujoco]'``; see :mod:`ganglion.render`), so Gymnasium's
+    ``RecordVideo`` works unchanged. ``obs="gymnasium"`` (locomotion on half_cheetah, hopper,
+    walker2d, ant) is Gymnasium v5's own observation, so a policy crosses between the two
+    simulators with no adapter.
+
     The tasks take no further settings yet; any ``task`` keyword is refused by name.
     """
     if task:
@@ -44,7 +50,7 @@ def make(env: str, obs: str | None = None, robot: str | None = None, render_mode
     if env not in _native.env_names():
         raise ValueError(f"unknown env {env!r} ({' or '.join(_native.env_names())})")
     register_all()
-    return gymnasium.make(env_id(env), obs=obs, robot=robot, render_mode=render_mode)
+    return gymnasium.make(env_id(env), obs=obs, robot=robot, render_mode=render_mode, width=width, height=height)
 
 
 class GanglionEnv(gymnasium.Env):
@@ -55,17 +61,28 @@ class GanglionEnv(gymnasium.Env):
     env itself. The time limit is the task's own (``truncated``); Gymnasium's ``TimeLimit`` is
     not needed. ``info`` carries ``diverged`` and the task's measures: pr2 ``distance`` (end to
     target, m; ``final_distance`` at the end), centipede ``x_position`` (m; ``forward_speed``,
-    m/s over the episode, at the end).
+    m/s over the episode, at the end); locomotion also each reward term by Gymnasium's names
+    (``reward_forward``, ``reward_ctrl``, ``reward_contact``, ``reward_survive``).
+
+    As Gymnasium's ``MujocoEnv``: ``set_state(qpos, qvel)`` puts the robot in a MuJoCo state,
+    ``state()`` reads it back, and ``observation()`` is the current observation.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, env: str = "pr2", obs: str | None = None, robot: str | None = None,
-                 render_mode: str | None = None):
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not offered (record MCAP files with eval --record instead)")
+                 render_mode: str | None = None, width: int = 480, height: int = 360):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not offered (\"rgb_array\", or record MCAP files with eval --record)")
         self._env = _native.Env(env, obs, robot)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._size = (int(width), int(height))
+        self._view = None
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self._env.dt))}
+        if render_mode == "rgb_array":
+            from ganglion.render import MujocoView
+
+            self._view = MujocoView(self._env, *self._size)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), np.float32)
         self.action_space = spaces.Box(self._env.action_low, self._env.action_high, dtype=np.float32)
         self.spec_name = env
@@ -100,6 +117,33 @@ class GanglionEnv(gymnasium.Env):
         info["diverged"] = diverged
         return obs, float(reward), bool(terminated), bool(truncated), info
 
+    def set_state(self, qpos, qvel) -> None:
+        """Puts the robot in MuJoCo's state (``qpos``, ``qvel``), as ``MujocoEnv.set_state``:
+        a free root's position and quaternion (w, x, y, z), then its linear velocity (world)
+        and angular velocity (body frame); hinges and slides in file order."""
+        self._env.set_state(np.ascontiguousarray(qpos, dtype=np.float64),
+                            np.ascontiguousarray(qvel, dtype=np.float64))
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current state as MuJoCo's (qpos, qvel)."""
+        return self._env.mujoco_state()
+
+    def observation(self) -> np.ndarray:
+        """The current observation (what ``step`` would return now)."""
+        return self._env.obs
+
+    def render(self):
+        """An RGB frame (height, width, 3) of the current state with ``render_mode="rgb_array"``."""
+        if self._view is None:
+            gymnasium.logger.warn('render() without render_mode="rgb_array" gives nothing')
+            return None
+        return self._view.frame()
+
+    def close(self):
+        if self._view is not None:
+            self._view.close()
+            self._view = None
+
     def _info(self, done: bool) -> dict:
         m = self._env.task_metric
         info: dict[str, Any] = {"diverged": False}
@@ -109,6 +153,7 @@ class GanglionEnv(gymnasium.Env):
                 info["final_distance"] = m
         else:
             info["x_position"] = m
+            info.update(self._env.reward_terms)
             if done and self._env.t > 0:
                 info["forward_speed"] = (m - self._x0) / (self._env.t * self._env.dt)
         return info

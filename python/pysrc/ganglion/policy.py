@@ -46,6 +46,11 @@ class Policy:
         return self._native.obs_set
 
     @property
+    def robot(self) -> str | None:
+        """The robot of a generic task as ``make(robot=)`` takes it (None for pr2 and centipede)."""
+        return self._native.robot
+
+    @property
     def obs_dim(self) -> int:
         return self._native.obs_dim
 

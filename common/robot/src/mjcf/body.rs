@@ -404,6 +404,7 @@ impl<'a, 'i> Parser<'a, 'i> {
         }
         let mut geom = Geom {
             name: self.name(node, format!("geom{idx}")),
+            named: node.attribute("name").is_some(),
             body,
             pos,
             quat,
@@ -413,6 +414,7 @@ impl<'a, 'i> Parser<'a, 'i> {
             contype: self.int(node, "contype", 1)?,
             conaffinity: self.int(node, "conaffinity", 1)?,
             condim: self.int(node, "condim", 3)?,
+            margin: self.float(node, "margin", 0.0)?,
             rgba: self.rgba(node)?,
         };
         // MJCF's `mass` overrides density: density = mass / volume.

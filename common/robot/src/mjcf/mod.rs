@@ -286,6 +286,16 @@ impl<'a, 'i> Parser<'a, 'i> {
                 "default" => self.default(child, MAIN, &Class::new())?,
                 "worldbody" | "actuator" | "tendon" => {}
                 t if IGNORED_TOP.contains(&t) => {}
+                "contact" => {
+                    let what = child
+                        .children()
+                        .find(Node::is_element)
+                        .map_or("contact".to_string(), |c| c.tag_name().name().to_string());
+                    return Err(self.err(
+                        child,
+                        format!("<{what}>: explicit contact pairs and exclusions are not supported (the pairs are MuJoCo's contype/conaffinity filter; `describe --json` lists them)"),
+                    ));
+                }
                 "equality" => {
                     return Err(self.err(
                         child,

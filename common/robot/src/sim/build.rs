@@ -1,9 +1,11 @@
 //! Building the rapier world of a robot: link bodies with their geoms' mass, colliders for the
-//! geoms that can touch the floor, and one multibody joint per hinge or slide.
+//! geoms MuJoCo's filter lets touch something, and one multibody joint per hinge or slide.
 
 use super::super::Robot;
+use super::super::collision::collision_pairs;
 use super::super::frame::{self, Frame};
 use super::super::model::{Geom, JointKind, Shape};
+use super::contacts::{self, ColliderGeoms, PairFilter};
 use super::{FrictionRule, SimInit, SimSettings};
 use rapier3d::prelude::*;
 
@@ -96,26 +98,36 @@ fn geom_collider(geom: &Geom, offset: &Frame) -> Option<ColliderBuilder> {
     Some(cb)
 }
 
-/// The world's link bodies (with mass) and the colliders of geoms that can touch the floor.
+/// What [`bodies`] built: the link bodies, the floor collider, and the hook that holds
+/// rapier's contact filter to MuJoCo's where the two differ.
+pub(super) struct Built {
+    pub link_bodies: Vec<RigidBodyHandle>,
+    pub floor: Option<ColliderHandle>,
+    pub filter: Option<PairFilter>,
+}
+
+/// The world's link bodies (with mass) and the colliders of the geoms MuJoCo's filter lets
+/// touch something ([`collision_pairs`]); the other geoms give mass only.
 pub(super) fn bodies(
     robot: &Robot,
     settings: &SimSettings,
     init: &SimInit,
     world: &mut PhysicsWorld,
-) -> (Vec<RigidBodyHandle>, Option<ColliderHandle>) {
+) -> Built {
     let model = &robot.model;
     let art = &robot.articulation;
-    // Contacts are simulated against the floor plane only, so a geom gets a collider only if
-    // it can touch the floor; others give mass only.
-    let floor_geom = model.bodies[0]
+    let floor_index = model.bodies[0]
         .geoms
         .iter()
-        .map(|&g| &model.geoms[g])
-        .find(|g| g.shape == Shape::Plane && g.collides());
-    let touches_floor = |g: &Geom| {
-        floor_geom
-            .is_some_and(|f| (g.contype & f.conaffinity) != 0 || (f.contype & g.conaffinity) != 0)
-    };
+        .copied()
+        .find(|&g| model.geoms[g].shape == Shape::Plane && model.geoms[g].collides());
+    let floor_geom = floor_index.map(|g| &model.geoms[g]);
+    let mut colliding = vec![false; model.geoms.len()];
+    for (a, b) in collision_pairs(model) {
+        colliding[a] = true;
+        colliding[b] = true;
+    }
+    let mut placed = ColliderGeoms(floor_index.map(|g| (g, None)).into_iter().collect());
     let mut link_bodies = Vec::with_capacity(art.links.len());
     for (li, link) in art.links.iter().enumerate() {
         let mut pos = v3(link.world_pos0);
@@ -139,9 +151,8 @@ pub(super) fn bodies(
         let mut mass = MassProperties::default();
         for (body, offset) in &link.frames {
             for &g in &model.bodies[*body].geoms {
-                let geom = &model.geoms[g];
-                if !touches_floor(geom)
-                    && let Some(mp) = geom_mass(geom, offset)
+                if !colliding[g]
+                    && let Some(mp) = geom_mass(&model.geoms[g], offset)
                 {
                     mass += mp;
                 }
@@ -150,58 +161,77 @@ pub(super) fn bodies(
         let handle = world
             .bodies
             .insert(builder.additional_mass_properties(mass));
-        if let Some(floor) = floor_geom {
-            link_colliders(robot, li, handle, floor, settings.friction, world);
-        }
+        let cx = ColliderContext {
+            colliding: &colliding,
+            floor: floor_geom,
+            rule: settings.friction,
+        };
+        link_colliders(robot, li, handle, &cx, &mut placed, world);
         link_bodies.push(handle);
     }
-    let floor = floor_geom.map(|geom| {
+    let floor = floor_index.map(|g| {
+        let geom = &model.geoms[g];
         let cb = ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
             .translation(v3(geom.pos))
             .friction(geom.friction as f32)
             .collision_groups(groups(geom.contype, geom.conaffinity))
-            .user_data(u128::MAX);
+            .user_data(contacts::user_data(None, g));
         world.colliders.insert(cb)
     });
-    (link_bodies, floor)
+    let filter = placed.filter(robot);
+    if filter.is_some() {
+        for (_, c) in world.colliders.iter_mut() {
+            c.set_active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
+        }
+    }
+    Built {
+        link_bodies,
+        floor,
+        filter,
+    }
 }
 
-/// Colliders for link `li`'s geoms that can touch the `floor`.
+/// What decides a geom's collider: whether it collides at all, and its friction.
+struct ColliderContext<'a> {
+    colliding: &'a [bool],
+    floor: Option<&'a Geom>,
+    rule: FrictionRule,
+}
+
+/// Colliders for link `li`'s colliding geoms; each is recorded in `placed`.
 fn link_colliders(
     robot: &Robot,
     li: usize,
     handle: RigidBodyHandle,
-    floor: &Geom,
-    rule: FrictionRule,
+    cx: &ColliderContext,
+    placed: &mut ColliderGeoms,
     world: &mut PhysicsWorld,
 ) {
     let model = &robot.model;
     for (body, offset) in &robot.articulation.links[li].frames {
         for &g in &model.bodies[*body].geoms {
             let geom = &model.geoms[g];
-            if !touches(geom, floor) {
+            if !cx.colliding[g] {
                 continue;
             }
             let Some(cb) = geom_collider(geom, offset) else {
                 continue;
             };
-            let cb = contact_material(cb, geom, floor, rule)
+            let cb = contact_material(cb, geom, cx.floor.unwrap_or(geom), cx.rule)
                 .density(geom.density as f32)
                 .collision_groups(groups(geom.contype, geom.conaffinity))
-                .user_data(li as u128);
+                .user_data(contacts::user_data(Some(li), g));
             world
                 .colliders
                 .insert_with_parent(cb, handle, &mut world.bodies);
+            placed.0.push((g, Some(li)));
         }
     }
 }
 
-/// MuJoCo's contact filter between a geom and the floor.
-fn touches(g: &Geom, floor: &Geom) -> bool {
-    (g.contype & floor.conaffinity) != 0 || (floor.contype & g.conaffinity) != 0
-}
-
-/// Friction of a robot geom against the floor.
+/// Friction of a robot geom: against the floor where there is one (MuJoCo's rule takes both
+/// geoms' condim; a collider has one setting, so a pair of two robot geoms gets the one made
+/// for the floor).
 fn contact_material(
     cb: ColliderBuilder,
     geom: &Geom,
@@ -218,6 +248,12 @@ fn contact_material(
             .friction(geom.friction as f32)
             .friction_combine_rule(CoefficientCombineRule::Max),
     }
+    .contact_skin(match rule {
+        // MuJoCo keeps a pair `margin` apart (the larger of the two geoms'; the floor's is 0
+        // in every shipped file, and rapier adds the two skins).
+        FrictionRule::MuJoCo => geom.margin.max(0.0) as f32,
+        FrictionRule::Average => 0.0,
+    })
 }
 
 /// One multibody joint per hinge or slide link; returns, per `Robot::hinges` entry, its child

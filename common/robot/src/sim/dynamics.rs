@@ -62,6 +62,12 @@ impl Robot {
         }
     }
 
+    /// MuJoCo's `nq` and `nv`: a free root's 7 and 6, then one per hinge or slide.
+    pub fn mujoco_dims(&self) -> (usize, usize) {
+        let free = usize::from(self.articulation.free_base);
+        (7 * free + self.hinges.len(), 6 * free + self.hinges.len())
+    }
+
     /// The state `SimInit` of MuJoCo's `qpos` and `qvel` (free root first, as MuJoCo orders).
     pub fn init_from_mujoco(&self, qpos: &[f64], qvel: &[f64]) -> SimInit {
         let (mut q, mut v) = (qpos, qvel);
@@ -174,6 +180,28 @@ impl Sim {
             .map(|_| 0.0)
             .chain((0..robot.hinges.len()).map(|h| f(self, h)))
             .collect()
+    }
+
+    /// The state as MuJoCo's `qpos` and `qvel`, the inverse of [`Robot::init_from_mujoco`]: a
+    /// free root's position and quaternion (w, x, y, z), then its linear velocity in the world
+    /// and angular velocity in the body frame; every hinge and slide in document order, a
+    /// slide with its `ref` added back.
+    pub fn mujoco_state(&self, robot: &Robot) -> (Vec<f64>, Vec<f64>) {
+        let (nq, nv) = robot.mujoco_dims();
+        let (mut qpos, mut qvel) = (Vec::with_capacity(nq), Vec::with_capacity(nv));
+        if robot.articulation.free_base {
+            let rb = &self.world.bodies[self.link_bodies[0]];
+            let (t, r) = (rb.translation(), *rb.rotation());
+            qpos.extend([t.x, t.y, t.z, r.w, r.x, r.y, r.z].map(f64::from));
+            let v = self.multibody().generalized_velocity();
+            let local = r.inverse() * Vector::new(v[3], v[4], v[5]);
+            qvel.extend([v[0], v[1], v[2], local.x, local.y, local.z].map(f64::from));
+        }
+        for h in 0..robot.hinges.len() {
+            qpos.push(self.q(h) as f64);
+            qvel.push(self.qdot(h) as f64);
+        }
+        (qpos, qvel)
     }
 
     /// World position of body `body`'s frame origin.

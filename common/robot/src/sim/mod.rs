@@ -10,6 +10,7 @@
 //! Joint positions are MuJoCo's `qpos`: rapier's joint coordinate plus the joint's `ref`.
 
 mod build;
+mod contacts;
 mod dynamics;
 
 pub use dynamics::{BodyInertia, JointSpace};
@@ -80,6 +81,8 @@ pub struct Sim {
     torques: Vec<f32>,
     /// The static floor collider, if the model has a plane.
     pub floor: Option<ColliderHandle>,
+    /// The hook that holds rapier's contact filter to MuJoCo's, where the two differ.
+    filter: Option<contacts::PairFilter>,
 }
 
 /// Where one hinge or slide acts: its child link, its axis and anchor in that link, and the
@@ -103,7 +106,11 @@ impl Sim {
         world.integration_parameters.num_solver_iterations = settings.solver_iterations;
         // No fast-moving thin bodies here; CCD would only cost time.
         world.integration_parameters.max_ccd_substeps = 0;
-        let (link_bodies, floor) = build::bodies(robot, &settings, init, &mut world);
+        let build::Built {
+            link_bodies,
+            floor,
+            filter,
+        } = build::bodies(robot, &settings, init, &mut world);
         let hinges = build::joints(robot, &mut world, &link_bodies);
         let root = *world
             .multibody_joints
@@ -134,6 +141,7 @@ impl Sim {
             multibody: root.multibody,
             torques: vec![0.0; n],
             floor,
+            filter,
         };
         sim.init_state(robot, init);
         sim
@@ -268,7 +276,10 @@ impl Sim {
                 self.world.bodies[parent].add_torque(-t, false);
             }
         }
-        self.world.step();
+        match &self.filter {
+            Some(f) => self.world.step_with_events(f, &()),
+            None => self.world.step(),
+        }
     }
 
     /// Joint position (MuJoCo's qpos): radians for a hinge, metres for a slide.
@@ -368,7 +379,7 @@ impl Sim {
             let Some(col) = self.world.colliders.get(other) else {
                 continue;
             };
-            let li = col.user_data as usize;
+            let li = contacts::link_of(col.user_data);
             if li >= out.len() {
                 continue;
             }
