@@ -15,7 +15,9 @@ Per file, with zero torque unless said (the same rules as the Rust side of the t
   moves less than 0.01 m in 0.1 s (at most 5 s);
 - gait: from rest, 300 env steps of ctrl_i(t) = 0.8 sin(2π t dt / 0.5 + i) clipped to the
   control range: the root body's x displacement; `perturbed`: the same from rest + 1e-6 noise
-  (4 seeded draws), MuJoCo's own spread.
+  (4 seeded draws), MuJoCo's own spread;
+- stiff: the drop's height and the gait again, with MuJoCo's contacts made stiff (solref of 2
+  timesteps, solimp 0.99-0.999): what separates MuJoCo's soft contacts from the rest.
 """
 import json
 import sys
@@ -144,15 +146,38 @@ def reference(path, frame_skip, slides):
         qvel[root_x_vel_dof(m)] = 2.0
         dist, took = slide(m, rest, qvel)
         out["slide"] = {"start": [rest.tolist(), qvel.tolist()], "distance": dist, "seconds": took}
-    out["gait"] = {"dx": gait(m, rest, frame_skip), "perturbed": []}
-    # An open-loop gait on a free or planar root is chaotic: the same gait from rest moved by
-    # 1e-6 (seeded) shows how far MuJoCo's own answer spreads.
+    out["gait"] = gaits(m, rest, frame_skip)
+    # The trace of the misses: the same drop and gait, from the same starts, with MuJoCo's
+    # contacts made stiff. Where ours matches this and not the default, the difference is
+    # MuJoCo's soft contacts (solref/solimp), which our rapier contacts do not model.
+    ms = stiffened(path)
+    out["stiff"] = {
+        "drop": float(run(ms, start, np.zeros(m.nv), 2.0).xpos[b][2]),
+        "gait": gaits(ms, rest, frame_skip),
+    }
+    return out
+
+
+def stiffened(path):
+    """The model with every geom's contacts stiff: solref (2 timesteps, damping ratio 1), the
+    shortest time constant MuJoCo keeps stable, and solimp (0.99, 0.999, 0.001)."""
+    m = mujoco.MjModel.from_xml_path(path)
+    m.geom_solref[:] = [2 * m.opt.timestep, 1.0]
+    m.geom_solimp[:] = [0.99, 0.999, 0.001, 0.5, 2.0]
+    return m
+
+
+def gaits(m, rest, frame_skip):
+    """The gait from rest, and (`perturbed`) from rest moved by 1e-6 (4 seeded draws): an
+    open-loop gait on a free or planar root is chaotic, and these show how far MuJoCo's own
+    answer spreads."""
+    out = {"dx": gait(m, rest, frame_skip), "perturbed": []}
     rng = np.random.default_rng(0)
     for _ in range(4):
         q = rest + 1e-6 * rng.normal(size=m.nq)
         if m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE:
             q[3:7] /= np.linalg.norm(q[3:7])
-        out["gait"]["perturbed"].append(gait(m, q, frame_skip))
+        out["perturbed"].append(gait(m, q, frame_skip))
     return out
 
 

@@ -5,7 +5,7 @@
 //!
 //! | case | what is compared | tolerance |
 //! |---|---|---|
-//! | drop | root height 2 s after a drop from 0.3 m above qpos0, zero torque | 1 cm |
+//! | drop | root height 2 s after a drop from 0.3 m above rest, zero torque | 1 cm |
 //! | slide | distance until still, from MuJoCo's settled state at 2 m/s along x | 25 % |
 //! | gait | root x displacement over 300 env steps of a fixed sinusoid | 25 %, same sign |
 //!
@@ -37,7 +37,8 @@ pub const ROBOTS: [(&str, bool); 8] = [
 /// Misses reported in docs/results/sim2sim/README.md: (robot, case, the error the test allows).
 /// The drops: 1 solver iteration (the locomotion task's) lets a landing sink a few cm more than
 /// MuJoCo's soft contacts (within 1 cm at 4 iterations, except centipede12 at 1.8 cm); the
-/// planar robots rest in another pose. Ant's slide: 25.4 % at 1 iteration, 22.6 % at 4.
+/// planar robots rest higher than on MuJoCo's soft contacts (see [`TRACED`]), as does hopper's
+/// gait walk shorter. Ant's slide: 25.4 % at 1 iteration, 22.6 % at 4.
 const KNOWN: &[(&str, &str, f64)] = &[
     ("half_cheetah.xml", "drop", 0.03),
     ("walker2d.xml", "drop", 0.03),
@@ -46,11 +47,23 @@ const KNOWN: &[(&str, &str, f64)] = &[
     ("centipede12.xml", "drop", 0.2),
     ("ant.xml", "slide", 0.3),
     ("hopper.xml", "gait", 0.6),
-    // Untraced: walker2d walks 2.9 m where MuJoCo's spread is 0.4–0.8 m; centipede8 walks
+    // Untraced beyond softness: walker2d walks 2.9 m where MuJoCo's spread is 0.4–0.8 m (1.2–1.6
+    // m with stiff contacts); centipede8 walks
     // +20 m where MuJoCo walks backwards (−0.8 to −11.6 m); centipede12 just past the span.
     ("walker2d.xml", "gait~", 5.0),
     ("centipede8.xml", "gait~", 2.0),
     ("centipede12.xml", "gait~", 0.1),
+];
+
+/// The traces of misses, asserted: rows where ours must match MuJoCo with its contacts made
+/// stiff (`stiff` in the script) within the case's tolerance. The planar robots' drops and
+/// hopper's gait miss MuJoCo by its soft contacts (solref/solimp) alone: with them made stiff,
+/// MuJoCo's own answer comes to ours. The other `/stiff` rows are printed, not asserted.
+const TRACED: &[(&str, &str)] = &[
+    ("half_cheetah.xml", "drop/stiff"),
+    ("walker2d.xml", "drop/stiff"),
+    ("hopper.xml", "drop/stiff"),
+    ("hopper.xml", "gait/stiff"),
 ];
 
 /// The frame skip of the locomotion task on `robot` (the gait's env step).
@@ -154,16 +167,31 @@ pub fn measure(
         ));
     }
     let g = gait_dx(robot, qpos0, skip);
-    let g_mj = r["gait"]["dx"].as_f64().expect("dx");
-    let err = if g.signum() == g_mj.signum() {
-        (g - g_mj).abs() / g_mj.abs().max(1e-9)
-    } else {
-        f64::INFINITY
-    };
-    // Where MuJoCo's own answer spreads past the tolerance under a 1e-6 nudge of the start,
-    // the case cannot tell simulators apart: then ours must land inside that spread (widened
-    // by the tolerance), and the error is measured against its nearer end.
-    let spread = nums(&r["gait"]["perturbed"]);
+    rows.push(gait_row(name, g, &r["gait"], ["gait", "gait~"]));
+    // The same figures of ours against MuJoCo with stiff contacts (the script's `stiff`).
+    let hs = r["stiff"]["drop"].as_f64().expect("stiff drop");
+    rows.push(("drop/stiff", h, hs, (h - hs).abs(), 0.01));
+    rows.push(gait_row(
+        name,
+        g,
+        &r["stiff"]["gait"],
+        ["gait/stiff", "gait~/stiff"],
+    ));
+    rows
+}
+
+/// Our gait `g` against MuJoCo's `{dx, perturbed}`, as the row `cases[0]`; or, where MuJoCo's
+/// own answer spreads past the tolerance under a 1e-6 nudge of the start (the case cannot tell
+/// simulators apart), as `cases[1]`: ours must land inside that spread widened by the
+/// tolerance, and the error is measured against its nearer end.
+fn gait_row(
+    name: &str,
+    g: f64,
+    mj: &Value,
+    cases: [&'static str; 2],
+) -> (&'static str, f64, f64, f64, f64) {
+    let g_mj = mj["dx"].as_f64().expect("dx");
+    let spread = nums(&mj["perturbed"]);
     let (lo, hi) = spread
         .iter()
         .chain([&g_mj])
@@ -177,13 +205,18 @@ pub fn measure(
         let margin = 0.25 * lo.abs().max(hi.abs());
         let outside = (lo - margin - g).max(g - hi - margin).max(0.0);
         println!(
-            "{name:<16} gait   MuJoCo itself spans [{lo:.3}, {hi:.3}] from starts 1e-6 apart: chaotic, ours is held to that span ± 25 %"
+            "{name:<16} {}: MuJoCo itself spans [{lo:.3}, {hi:.3}] from starts 1e-6 apart: chaotic, ours is held to that span ± 25 %",
+            cases[0]
         );
-        rows.push(("gait~", g, g_mj, outside / (hi - lo).abs().max(1e-9), 0.0));
+        (cases[1], g, g_mj, outside / (hi - lo).abs().max(1e-9), 0.0)
     } else {
-        rows.push(("gait", g, g_mj, err, 0.25));
+        let err = if g.signum() == g_mj.signum() {
+            (g - g_mj).abs() / g_mj.abs().max(1e-9)
+        } else {
+            f64::INFINITY
+        };
+        (cases[0], g, g_mj, err, 0.25)
     }
-    rows
 }
 
 /// Asserts each row within its tolerance, or within the bound [`KNOWN`] gives a traced miss.
@@ -194,11 +227,22 @@ pub fn check(name: &str, rows: &[(&'static str, f64, f64, f64, f64)]) -> Vec<Str
             .iter()
             .find(|(r, c, _)| *r == name && *c == case)
             .map(|k| k.2);
-        let bound = known.unwrap_or(tol);
+        // A row against stiff MuJoCo is asserted only where it is the trace of a miss.
+        let shown_only = case.ends_with("/stiff") && !TRACED.contains(&(name, case));
+        let bound = if shown_only {
+            f64::INFINITY
+        } else {
+            known.unwrap_or(tol)
+        };
         let line = format!(
             "{name:<16} {case:<6} ours {ours:>9.4}  MuJoCo {theirs:>9.4}  error {err:>8.4} (tolerance {tol})"
         );
-        println!("{line}{}", if err <= tol { "" } else { "  MISS" });
+        let mark = match (err <= tol, shown_only) {
+            (true, _) => "",
+            (false, false) => "  MISS",
+            (false, true) => "  (shown, not asserted)",
+        };
+        println!("{line}{mark}");
         if err > bound {
             failures.push(format!("{line}: beyond {bound}"));
         } else if known.is_some() && err <= tol {
