@@ -47,9 +47,9 @@ const KNOWN: &[(&str, &str, f64)] = &[
     ("centipede12.xml", "drop", 0.2),
     ("ant.xml", "slide", 0.3),
     ("hopper.xml", "gait", 0.6),
-    // Untraced beyond softness: walker2d walks 2.9 m where MuJoCo's spread is 0.4–0.8 m (1.2–1.6
-    // m with stiff contacts); centipede8 walks
-    // +20 m where MuJoCo walks backwards (−0.8 to −11.6 m); centipede12 just past the span.
+    // Untraced beyond softness: walker2d walks 2.9 m where MuJoCo's spread is 0.4–0.8 m
+    // (1.2–1.6 m with stiff contacts); centipede8 walks +20 m where MuJoCo walks backwards
+    // (−0.8 to −11.6 m); centipede12 just past the span.
     ("walker2d.xml", "gait~", 5.0),
     ("centipede8.xml", "gait~", 2.0),
     ("centipede12.xml", "gait~", 0.1),
