@@ -181,6 +181,16 @@ pub fn read(path: &Path) -> Result<Vec<MetricsRow>, MetricsError> {
         .collect()
 }
 
+/// One row per iteration, in iteration order, the last of each: a `metrics.csv` repeats the
+/// iterations after its last checkpoint when a start died, and the rerun's row is the one that
+/// counts (a resumed run repeats them bit-identically, so only a row the dead start wrote past
+/// its checkpoint is dropped).
+pub fn last_per_iteration(rows: Vec<MetricsRow>) -> Vec<MetricsRow> {
+    let last: std::collections::BTreeMap<u64, MetricsRow> =
+        rows.into_iter().map(|r| (r.iteration, r)).collect();
+    last.into_values().collect()
+}
+
 /// A csv error in one line: where it is and what is wrong.
 fn csv_message(e: &csv::Error) -> String {
     match (e.position(), e.kind()) {
@@ -308,6 +318,28 @@ mod tests {
             std::env::temp_dir().join(format!("ganglion-metrics-{}-{name}", std::process::id()));
         let _ = std::fs::remove_file(&p);
         p
+    }
+
+    #[test]
+    fn a_replayed_iteration_keeps_only_its_last_row() {
+        let row = |iteration, mean_return| MetricsRow {
+            iteration,
+            step: iteration * 10,
+            mean_return,
+            ..MetricsRow::default()
+        };
+        let rows = vec![
+            row(1, 1.0),
+            row(2, 2.0),
+            row(3, 3.0),
+            row(2, 2.5),
+            row(3, 3.5),
+        ];
+        let got: Vec<(u64, f64)> = last_per_iteration(rows)
+            .iter()
+            .map(|r| (r.iteration, r.mean_return))
+            .collect();
+        assert_eq!(got, [(1, 1.0), (2, 2.5), (3, 3.5)]);
     }
 
     #[test]

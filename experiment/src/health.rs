@@ -3,7 +3,7 @@
 //! the report marks it beside its results.
 
 use super::report::By;
-use ganglion_common::metrics::MetricsRow;
+use ganglion_common::metrics::{MetricsRow, last_per_iteration};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
@@ -27,13 +27,13 @@ impl Steps {
     /// One value per iteration: a `metrics.csv` repeats the iterations after its last
     /// checkpoint when a start died, and the last row of each is the one that counts.
     pub fn of(rows: &[MetricsRow]) -> Steps {
-        let last: BTreeMap<u64, &MetricsRow> = rows.iter().map(|r| (r.iteration, r)).collect();
+        let last = last_per_iteration(rows.to_vec());
         let finite = |x: f64| x.is_finite().then_some(x);
         Steps {
-            approx_kl: last.values().filter_map(|r| finite(r.approx_kl)).collect(),
-            clip_frac: last.values().filter_map(|r| finite(r.clip_frac)).collect(),
+            approx_kl: last.iter().filter_map(|r| finite(r.approx_kl)).collect(),
+            clip_frac: last.iter().filter_map(|r| finite(r.clip_frac)).collect(),
             kl_batch: last
-                .values()
+                .iter()
                 .filter_map(|r| r.kl_batch.and_then(finite))
                 .collect(),
         }

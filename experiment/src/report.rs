@@ -82,7 +82,7 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
         let Some(r) = read_json::<RunResult>(&run.join("result.json"))? else {
             continue;
         };
-        let m = metrics::read(&run.join("metrics.csv"))?;
+        let m = metrics::last_per_iteration(metrics::read(&run.join("metrics.csv"))?);
         let steps = super::health::Steps::of(&m);
         let curve = m
             .into_iter()
@@ -91,7 +91,17 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
             .collect();
         rows.push(Row { r, curve, steps });
     }
-    exclusions.apply(rows.iter_mut().map(|row| &mut row.r).collect(), dir)?;
+    let planned: Vec<String> = sweep["runs"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|n| n.as_str().map(str::to_owned))
+        .collect();
+    exclusions.apply(
+        rows.iter_mut().map(|row| &mut row.r).collect(),
+        &planned,
+        dir,
+    )?;
     Ok((sweep, rows))
 }
 

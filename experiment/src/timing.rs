@@ -53,18 +53,26 @@ impl Exclusions {
         })
     }
 
-    /// Marks each listed run of `runs` as untimed, with its reason. A listed name that is no
-    /// finished run is an error, so a typo cannot silently keep a run's times in.
-    pub fn apply(&self, mut runs: Vec<&mut RunResult>, dir: &Path) -> anyhow::Result<()> {
+    /// Marks each listed run of `runs` as untimed, with its reason. A listed name that is not
+    /// one of the sweep's `planned` runs is an error, so a typo cannot silently keep a run's
+    /// times in; a planned run that has not finished here (a partial copy of the folder, a
+    /// plan still running) has nothing to mark.
+    pub fn apply(
+        &self,
+        mut runs: Vec<&mut RunResult>,
+        planned: &[String],
+        dir: &Path,
+    ) -> anyhow::Result<()> {
         for ex in &self.exclude {
             for name in &ex.runs {
-                let Some(r) = runs.iter_mut().find(|r| &r.name == name) else {
+                if let Some(r) = runs.iter_mut().find(|r| &r.name == name) {
+                    r.untimed = Some(ex.why.clone());
+                } else if !planned.contains(name) {
                     anyhow::bail!(
-                        "{}: run `{name}` is not a finished run of this sweep",
+                        "{}: run `{name}` is not a run of this sweep",
                         dir.join(EXCLUSIONS_FILE).display()
                     );
-                };
-                r.untimed = Some(ex.why.clone());
+                }
             }
         }
         Ok(())
@@ -150,21 +158,28 @@ mod tests {
         r
     }
 
-    #[test]
-    fn a_listed_run_stops_counting_and_the_report_says_why() {
-        let dir = folder("listed");
+    /// A sweep folder whose exclusions list run `b` as trained on a slow host.
+    fn b_excluded_as_slow(name: &str) -> std::path::PathBuf {
+        let dir = folder(name);
         std::fs::write(
             dir.join(EXCLUSIONS_FILE),
             "[[exclude]]\nwhy = \"slow host\"\nruns = [\"b\"]\n",
         )
         .expect("write");
+        dir
+    }
+
+    #[test]
+    fn a_listed_run_stops_counting_and_the_report_says_why() {
+        let dir = b_excluded_as_slow("listed");
         let mut runs = [
             run("a", Some(0.0)),
             run("b", Some(0.0)),
             run("c", Some(0.5)),
         ];
         let ex = Exclusions::read(&dir).expect("read");
-        ex.apply(runs.iter_mut().collect(), &dir).expect("apply");
+        ex.apply(runs.iter_mut().collect(), &[], &dir)
+            .expect("apply");
         let refs: Vec<&RunResult> = runs.iter().collect();
         assert_eq!(minutes(&refs, |r| r.wall_s).len(), 1);
         let s = left_out(&refs);
@@ -203,7 +218,19 @@ mod tests {
         std::fs::write(&path, "[[exclude]]\nwhy = \"x\"\nruns = [\"zz\"]\n").expect("write");
         let ex = Exclusions::read(&dir).expect("read");
         let mut a = run("a", None);
-        let err = ex.apply(vec![&mut a], &dir).expect_err("typo");
+        let planned = ["a".to_string(), "b".to_string()];
+        let err = ex.apply(vec![&mut a], &planned, &dir).expect_err("typo");
         assert!(err.to_string().contains("run `zz`"), "{err}");
+    }
+
+    #[test]
+    fn a_listed_run_that_has_not_finished_yet_is_no_error() {
+        let dir = b_excluded_as_slow("unfinished");
+        let ex = Exclusions::read(&dir).expect("read");
+        let mut a = run("a", Some(0.0));
+        let planned = ["a".to_string(), "b".to_string()];
+        ex.apply(vec![&mut a], &planned, &dir)
+            .expect("b is planned, not finished");
+        assert!(a.untimed.is_none());
     }
 }

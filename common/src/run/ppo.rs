@@ -511,14 +511,23 @@ mod tests {
         for (got, want) in seen.iter().zip(want) {
             assert!((got - want).abs() <= 1e-18, "{seen:?}");
         }
-        assert_eq!(adapt_lr(0.009, 0.0, 0.01), 1e-2, "upper clamp");
-        assert_eq!(adapt_lr(4e-10, 1.0, 0.01), 3e-10, "lower clamp");
-        assert_eq!(
-            adapt_lr(3e-10, 1.0, 0.01),
-            3e-10,
-            "stays at the lower clamp"
-        );
-        assert_eq!(adapt_lr(1e-2, 0.0, 0.01), 1e-2, "stays at the upper clamp");
+        // Scripted into both clamps: growing from 4e-3 reaches 1e-2 and stays; halving from
+        // 1e-9 reaches 3e-10 and stays; growing again leaves the lower clamp.
+        let script = |mut lr: f64, kls: &[f64]| -> Vec<f64> {
+            kls.iter()
+                .map(|&kl| {
+                    lr = adapt_lr(lr, kl, 0.01);
+                    lr
+                })
+                .collect()
+        };
+        let up = script(4e-3, &[0.0, 0.0, 0.0, 0.0, 0.01, 0.03]);
+        let want_up = [6e-3, 9e-3, 1e-2, 1e-2, 1e-2, 5e-3];
+        let down = script(1e-9, &[1.0, 1.0, 1.0, 0.0]);
+        let want_down = [5e-10, 3e-10, 3e-10, 4.5e-10];
+        for (got, want) in up.iter().chain(&down).zip(want_up.iter().chain(&want_down)) {
+            assert!((got - want).abs() <= 1e-12 * want, "{up:?} {down:?}");
+        }
     }
 
     #[test]
