@@ -91,12 +91,7 @@ fn load(dir: &Path) -> anyhow::Result<(Value, Vec<Row>)> {
             .collect();
         rows.push(Row { r, curve, steps });
     }
-    let planned: Vec<String> = sweep["runs"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|n| n.as_str().map(str::to_owned))
-        .collect();
+    let planned = super::sweep::planned_runs(&sweep);
     exclusions.apply(
         rows.iter_mut().map(|row| &mut row.r).collect(),
         &planned,
@@ -149,9 +144,54 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `report --cross LINEAR,ADAPTIVE …`: prints, per pair of sweeps of one task, every claim's
-/// verdict under each schedule and each rule, and **robust** where all four agree.
+/// One sweep folder's verdicts, as a column pair of the cross-schedule table.
+struct Judged {
+    env: String,
+    verdicts: Vec<(String, super::stats::Rule, super::claims::Verdict)>,
+    /// (finished, planned) runs when the grid is not complete yet.
+    partial: Option<(usize, usize)>,
+}
+
+/// `d`'s verdicts, checked to be a sweep of schedule `want`; `None` when no run has finished.
+fn judge(d: &Path, want: &str) -> anyhow::Result<Option<Judged>> {
+    let sweep: Value = read_json(&d.join("sweep.json"))?.with_context(|| {
+        format!(
+            "--cross {}: not a sweep folder (no sweep.json)",
+            d.display()
+        )
+    })?;
+    let schedule = sweep["lr_schedule"].as_str().unwrap_or("linear");
+    anyhow::ensure!(
+        schedule == want,
+        "--cross {}: its runs use lr_schedule {schedule:?}, and this column is {want:?} (pairs are LINEAR,ADAPTIVE)",
+        d.display()
+    );
+    if finished(d)?.is_empty() {
+        return Ok(None);
+    }
+    let (sweep, rows) = load(d)?;
+    let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
+    let by = by_cell(rows.iter().map(|row| &row.r));
+    let verdicts = super::claims::verdicts(&by, Task::of(&env));
+    let planned = super::sweep::planned_runs(&sweep).len();
+    let partial = (rows.len() < planned).then_some((rows.len(), planned));
+    Ok(Some(Judged {
+        env,
+        verdicts,
+        partial,
+    }))
+}
+
+/// `report --cross LINEAR,ADAPTIVE …`: prints [`cross_table`].
 pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
+    print!("{}", cross_table(dirs)?);
+    Ok(())
+}
+
+/// Per pair of sweeps of one task, every claim's verdict under each schedule and each rule, and
+/// **robust** where all four agree on complete grids. A grid still running gives its verdicts
+/// so far, with its run count beside each.
+pub fn cross_table(dirs: &[PathBuf]) -> anyhow::Result<String> {
     anyhow::ensure!(
         !dirs.is_empty() && dirs.len().is_multiple_of(2),
         "--cross takes pairs of sweep folders, LINEAR,ADAPTIVE; got {}",
@@ -161,82 +201,87 @@ pub fn cross_schedule(dirs: &[PathBuf]) -> anyhow::Result<()> {
         "| task | claim | linear, symmetric (primary) | linear, one-sided | adaptive, symmetric (primary) | adaptive, one-sided | |\n|---|---|---|---|---|---|---|\n",
     );
     for pair in dirs.chunks(2) {
-        // Each folder must be a sweep of its column's schedule; one with no finished run yet
-        // judges nothing, and its columns say so.
-        let judged = pair
-            .iter()
-            .zip(["linear", "adaptive"])
-            .map(|(d, want)| {
-                let sweep: Value = read_json(&d.join("sweep.json"))?.with_context(|| {
-                    format!("--cross {}: not a sweep folder (no sweep.json)", d.display())
-                })?;
-                let schedule = sweep["lr_schedule"].as_str().unwrap_or("linear");
-                anyhow::ensure!(
-                    schedule == want,
-                    "--cross {}: its runs use lr_schedule {schedule:?}, and this column is {want:?} (pairs are LINEAR,ADAPTIVE)",
-                    d.display()
-                );
-                if finished(d)?.is_empty() {
-                    return Ok(None);
-                }
-                let (sweep, rows) = load(d)?;
-                let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
-                let by = by_cell(rows.iter().map(|row| &row.r));
-                let verdicts = super::claims::verdicts(&by, Task::of(&env));
-                Ok(Some((env, verdicts)))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let (Some((env, linear)), adaptive) = (&judged[0], &judged[1]) else {
-            anyhow::bail!("--cross {}: no finished runs", pair[0].display());
-        };
-        let none = Vec::new();
-        let adaptive = match adaptive {
-            Some((env2, v)) => {
-                anyhow::ensure!(
-                    env == env2,
-                    "--cross {},{}: a pair must be of one task ({env} and {env2})",
-                    pair[0].display(),
-                    pair[1].display()
-                );
-                v
+        let linear = judge(&pair[0], "linear")?
+            .with_context(|| format!("--cross {}: no finished runs", pair[0].display()))?;
+        let adaptive = judge(&pair[1], "adaptive")?;
+        if let Some(a) = &adaptive {
+            anyhow::ensure!(
+                linear.env == a.env,
+                "--cross {},{}: a pair must be of one task ({} and {})",
+                pair[0].display(),
+                pair[1].display(),
+                linear.env,
+                a.env
+            );
+        }
+        let mut names: Vec<&String> = Vec::new();
+        for (n, _, _) in &linear.verdicts {
+            if !names.contains(&n) {
+                names.push(n);
             }
-            None => &none,
-        };
-        let names: Vec<&String> = {
-            let mut v: Vec<&String> = Vec::new();
-            for (n, _, _) in linear {
-                if !v.contains(&n) {
-                    v.push(n);
-                }
-            }
-            v
-        };
+        }
         for name in names {
-            let words: Vec<String> = [linear, adaptive]
+            let cells: Vec<CrossCell> = [Some(&linear), adaptive.as_ref()]
                 .into_iter()
-                .flat_map(|vs| {
-                    super::stats::Rule::ALL.into_iter().map(move |rule| {
-                        vs.iter().find(|(n, r, _)| n == name && *r == rule).map_or(
-                            if vs.is_empty() { "not started" } else { "—" }.to_string(),
-                            |(_, _, v)| v.short().to_string(),
-                        )
-                    })
+                .flat_map(|j| {
+                    super::stats::Rule::ALL
+                        .into_iter()
+                        .map(move |rule| cross_cell(j, name, rule))
                 })
                 .collect();
-            let robust = words.iter().all(|w| {
-                w == &words[0] && !["—", "not started", "not tested"].contains(&w.as_str())
+            let robust = cells.iter().all(|c| {
+                c.complete
+                    && c.word == cells[0].word
+                    && !["—", "not tested"].contains(&c.word.as_str())
             });
-            let claim = name.replace(" | ", ", ");
+            let words: Vec<&str> = cells.iter().map(|c| c.shown.as_str()).collect();
             let _ = writeln!(
                 md,
-                "| {env} | {claim} | {} | {} |",
+                "| {} | {} | {} | {} |",
+                linear.env,
+                name.replace(" | ", ", "),
                 words.join(" | "),
                 if robust { "**robust**" } else { "" }
             );
         }
     }
-    print!("{md}");
-    Ok(())
+    Ok(md)
+}
+
+/// One cell of the cross-schedule table.
+struct CrossCell {
+    /// The verdict's word; "not started" when its grid has no finished run.
+    word: String,
+    /// The word as the table shows it: with the run count of a grid still running.
+    shown: String,
+    /// Whether its grid is complete.
+    complete: bool,
+}
+
+/// The claim `name`'s verdict under `rule` in `j`.
+fn cross_cell(j: Option<&Judged>, name: &str, rule: super::stats::Rule) -> CrossCell {
+    let Some(j) = j else {
+        let word = "not started".to_string();
+        return CrossCell {
+            shown: word.clone(),
+            word,
+            complete: false,
+        };
+    };
+    let word = j
+        .verdicts
+        .iter()
+        .find(|(n, r, _)| n == name && *r == rule)
+        .map_or("—".to_string(), |(_, _, v)| v.short().to_string());
+    let shown = match j.partial {
+        Some((n, m)) => format!("{word} (so far: {n} of {m} runs)"),
+        None => word.clone(),
+    };
+    CrossCell {
+        word,
+        shown,
+        complete: j.partial.is_none(),
+    }
 }
 
 /// The paper's parameter reduction of its method against its opponents, in per cent
@@ -322,4 +367,51 @@ fn summary_csv(by: &By, health: &super::health::HealthBy, mkey: &str) -> String 
         );
     }
     csv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run_files::sample;
+
+    /// A pr2 sweep folder of schedule `schedule` planning 3 seeds × k ∈ {64, 2} × the four
+    /// variants, of which seeds up to `done` have finished.
+    fn sweep(name: &str, schedule: &str, done: u64) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("ganglion-cross-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut planned = Vec::new();
+        for seed in 1..=3 {
+            for k in [64, 2] {
+                for (v, _, _) in crate::preset::VARIANTS {
+                    let distance = if k == 2 { 0.3 } else { 0.05 } + 0.01 * seed as f64;
+                    let r = sample(v, k, seed, distance, 60.0);
+                    planned.push(r.name.clone());
+                    if seed <= done {
+                        let run = dir.join("runs").join(&r.name);
+                        std::fs::create_dir_all(&run).expect("mkdir");
+                        let json = serde_json::to_string(&r).expect("json");
+                        std::fs::write(run.join("result.json"), json).expect("write");
+                        let csv = format!("{}\n", metrics::header());
+                        std::fs::write(run.join("metrics.csv"), csv).expect("write");
+                    }
+                }
+            }
+        }
+        let record = serde_json::json!({"env": "pr2", "lr_schedule": schedule, "runs": planned});
+        std::fs::write(dir.join("sweep.json"), record.to_string()).expect("write");
+        dir
+    }
+
+    #[test]
+    fn a_grid_still_running_gives_its_verdicts_so_far_and_nothing_robust() {
+        let linear = sweep("linear", "linear", 3);
+        let running =
+            cross_table(&[linear.clone(), sweep("running", "adaptive", 1)]).expect("table");
+        assert!(running.contains("(so far: 8 of 24 runs)"), "{running}");
+        assert!(!running.contains("**robust**"), "{running}");
+        let complete = cross_table(&[linear, sweep("complete", "adaptive", 3)]).expect("table");
+        assert!(!complete.contains("so far"), "{complete}");
+        assert!(complete.contains("**robust**"), "{complete}");
+    }
 }
