@@ -3,7 +3,7 @@
 //! the report marks it beside its results.
 
 use super::report::By;
-use ganglion_common::metrics::{MetricsRow, last_per_iteration};
+use ganglion_common::metrics::MetricsRow;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
@@ -24,15 +24,17 @@ pub struct Steps {
 }
 
 impl Steps {
-    /// One value per iteration: a `metrics.csv` repeats the iterations after its last
-    /// checkpoint when a start died, and the last row of each is the one that counts.
+    /// The values of `rows`, one row per iteration as [`last_per_iteration`] gives them (a
+    /// `metrics.csv` repeats the iterations after its last checkpoint when a start died, and
+    /// the last row of each is the one that counts).
+    ///
+    /// [`last_per_iteration`]: ganglion_common::metrics::last_per_iteration
     pub fn of(rows: &[MetricsRow]) -> Steps {
-        let last = last_per_iteration(rows.to_vec());
         let finite = |x: f64| x.is_finite().then_some(x);
         Steps {
-            approx_kl: last.iter().filter_map(|r| finite(r.approx_kl)).collect(),
-            clip_frac: last.iter().filter_map(|r| finite(r.clip_frac)).collect(),
-            kl_batch: last
+            approx_kl: rows.iter().filter_map(|r| finite(r.approx_kl)).collect(),
+            clip_frac: rows.iter().filter_map(|r| finite(r.clip_frac)).collect(),
+            kl_batch: rows
                 .iter()
                 .filter_map(|r| r.kl_batch.and_then(finite))
                 .collect(),
@@ -148,6 +150,7 @@ pub fn section(h: &HealthBy, order: &[(String, u64)]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ganglion_common::metrics::last_per_iteration;
 
     fn row(iteration: u64, kl: f64, clip: f64, batch: Option<f64>) -> MetricsRow {
         MetricsRow {
@@ -169,7 +172,7 @@ mod tests {
             row(2, 0.02, 0.2, None),
             row(3, 0.2, 0.3, None),
         ];
-        let s = Steps::of(&rows);
+        let s = Steps::of(&last_per_iteration(rows.to_vec()));
         assert_eq!(s.approx_kl, [0.01, 0.02, 0.2]);
         assert!(s.kl_batch.is_empty(), "an old file has no kl_batch");
         let h = Health::of([&s]);
