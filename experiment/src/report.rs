@@ -154,22 +154,16 @@ struct Judged {
 
 /// `d`'s verdicts, checked to be a sweep of schedule `want`; `None` when no run has finished.
 fn judge(d: &Path, want: &str) -> anyhow::Result<Option<Judged>> {
-    let sweep: Value = read_json(&d.join("sweep.json"))?.with_context(|| {
-        format!(
-            "--cross {}: not a sweep folder (no sweep.json)",
-            d.display()
-        )
-    })?;
+    let (sweep, rows) = load(d).map_err(|e| anyhow::anyhow!("--cross {e:#}"))?;
     let schedule = sweep["lr_schedule"].as_str().unwrap_or("linear");
     anyhow::ensure!(
         schedule == want,
         "--cross {}: its runs use lr_schedule {schedule:?}, and this column is {want:?} (pairs are LINEAR,ADAPTIVE)",
         d.display()
     );
-    if finished(d)?.is_empty() {
+    if rows.is_empty() {
         return Ok(None);
     }
-    let (sweep, rows) = load(d)?;
     let env = sweep["env"].as_str().unwrap_or("pr2").to_string();
     let by = by_cell(rows.iter().map(|row| &row.r));
     let verdicts = super::claims::verdicts(&by, Task::of(&env));
